@@ -58,7 +58,7 @@ def configurations(lights, resolutions, base_lights, base_res):
 
 def get_scene(name):
     import hybridocc as ho
-    from hybridocc.study_scenes import STUDY_SCENES
+    from hybridocc.scenes.study import STUDY_SCENES
 
     return STUDY_SCENES[name]() if name in STUDY_SCENES else ho.get_scene(name)
 

@@ -52,8 +52,8 @@ def main():
     import numba
 
     import hybridocc as ho
-    from hybridocc.raster import rasterize_coverage
-    from hybridocc.shadow import default_batch_size, fit_light_frames, iter_shadow_batches
+    from hybridocc.stages.raster import rasterize_coverage
+    from hybridocc.stages.shadow import default_batch_size, fit_light_frames, iter_shadow_batches
 
     scene = ho.default_scene()
     lights = ho.sample_probe(ho.default_probe(), args.lights)

@@ -13,25 +13,27 @@ implementations: compare (metrics and comparators), load_export (`hybridocc expo
 hybridocc.testing.assert_matches_reference and the pytest plugin (docs/oracle.md).
 The specification is docs/spec.md.
 """
-__version__ = "0.1.0"
-
-from .camera import Camera, frame_bounds  # noqa: E402
-from .errors import (HybridoccError, InputFileError, ParameterError, ProbeError, ResourceError,  # noqa: E402
-                     SceneError)
-from .lights import Lights, fibonacci_directions, sample_probe  # noqa: E402
-from .pipeline import (LAYERS, OUTPUT_FORMAT_VERSION, RenderResult, RenderSettings, combine, render)  # noqa: E402
-from .probe import Probe, default_probe, load_probe, probe_integral, uniform_probe  # noqa: E402
-from .raster import GBuffer, rasterize  # noqa: E402
-from .scene import Scene, default_scene, get_scene, load_scene  # noqa: E402
-from .shading import shade_global  # noqa: E402
-from .shadow import fit_light_frames, render_shadow_maps  # noqa: E402
-from .ssao import compute_ssao, filter_ao  # noqa: E402
-from .output import read_render, write_render  # noqa: E402
-from .compare import Comparison, Tolerance, compare  # noqa: E402  (the function shadows the submodule)
-from .export import load_export  # noqa: E402
-from .truth import TruthResult, TruthSettings, render_truth, write_truth  # noqa: E402
-from .animation import (AnimatedObject, Animation, MeshSequence, ObjectAnimation, get_animation,  # noqa: E402
-                        iter_render_animation, load_mesh_sequence, render_animation, write_animation)
+from ._version import __version__
+from .animation import (AnimatedObject, Animation, MeshSequence, ObjectAnimation, get_animation, iter_render_animation,
+                        load_mesh_sequence, render_animation)
+from .errors import HybridoccError, InputFileError, ParameterError, ProbeError, ResourceError, SceneError
+from .formats.animation import write_animation
+from .formats.oracle import load_export
+from .formats.render import read_render, write_render
+from .formats.truth import write_truth
+from .model.camera import Camera, frame_bounds
+from .model.lights import Lights, fibonacci_directions, sample_probe
+from .model.probe import Probe, default_probe, load_probe, probe_integral, uniform_probe
+from .model.scene import Scene, load_scene
+from . import testing
+from .oracle.compare import Comparison, Tolerance, compare
+from .pipeline import LAYERS, OUTPUT_FORMAT_VERSION, RenderResult, RenderSettings, combine, render
+from .scenes import default_scene, get_scene
+from .stages.raster import GBuffer, rasterize
+from .stages.shading import shade_global
+from .stages.shadow import fit_light_frames, render_shadow_maps
+from .stages.ssao import compute_ssao, filter_ao
+from .truth import TruthResult, TruthSettings, render_truth
 
 __all__ = [
     "Camera", "frame_bounds", "HybridoccError", "InputFileError", "ParameterError", "ProbeError", "ResourceError",
@@ -42,5 +44,5 @@ __all__ = [
     "read_render", "write_render", "compare", "Comparison", "Tolerance", "load_export",
     "AnimatedObject", "Animation", "MeshSequence", "ObjectAnimation", "get_animation", "iter_render_animation",
     "load_mesh_sequence", "render_animation", "write_animation", "TruthResult", "TruthSettings", "render_truth",
-    "write_truth",
+    "write_truth", "testing", "__version__",
 ]

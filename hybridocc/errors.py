@@ -29,3 +29,16 @@ class ParameterError(HybridoccError):
 
 class ResourceError(HybridoccError):
     """The requested sizes would need more memory than the machine has."""
+
+
+class TruthDependencyError(HybridoccError):
+    """The optional ray-casting dependency (embreex) is not installed."""
+
+
+class NonFiniteError(ParameterError):
+    """The candidate holds NaN or Inf values; ``counts`` and ``positions`` say how many and where."""
+
+    def __init__(self, message, *, counts, positions):
+        super().__init__(message)
+        self.counts = counts
+        self.positions = positions

@@ -12,24 +12,33 @@
 exported and compared on its own.  The library prints nothing; pass ``progress`` to hear
 about the long stages.
 """
-import hashlib
 import os
 import time
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field, fields, replace
 
 import numpy as np
 
-from . import __version__
-from .camera import Camera, frame_bounds
+from ._validate import (
+    check_choice,
+    check_image_size,
+    check_int,
+    check_optional_int,
+    check_optional_real,
+    check_real,
+    check_seed,
+)
+from ._version import __version__
 from .errors import ParameterError, ResourceError
-from .lights import Lights, sample_probe
-from .probe import Probe, default_probe, load_probe
-from .raster import FILL_RULES, rasterize
-from .io import buffer_digest
-from .scene import BUILTIN_SCENES, Scene, get_scene
-from .shading import check_seed, shade_global
-from .shadow import check_resolution, default_batch_size
-from .ssao import compute_ssao, filter_ao
+from .io import buffer_digest, file_digest
+from .model.camera import Camera, frame_bounds
+from .model.lights import MAX_LIGHTS, Lights, sample_probe
+from .model.probe import Probe, default_probe, load_probe
+from .model.scene import Scene
+from .scenes import BUILTIN_SCENES, get_scene
+from .stages.raster import FILL_RULES, rasterize
+from .stages.shading import shade_global
+from .stages.shadow import MAX_SHADOW_RESOLUTION, default_batch_size
+from .stages.ssao import MAX_SAMPLES, MAX_TILE, compute_ssao, filter_ao
 
 #: bumped whenever any output bit of a given configuration changes (see CHANGELOG.md)
 OUTPUT_FORMAT_VERSION = 2
@@ -75,26 +84,26 @@ class RenderSettings:
     shadow_batch_size: int | None = None
 
     def __post_init__(self):
-        for name in ("width", "height"):
-            _check_int(name, getattr(self, name), 1, 16384)
-        _check_int("lights", self.lights, 1, 4096)
-        check_resolution(self.shadow_resolution)
-        _check_int("ssao_samples", self.ssao_samples, 2, 256)
+        check_image_size(self.width, self.height)
+        check_int("lights", self.lights, 1, MAX_LIGHTS)
+        check_int("shadow_resolution", self.shadow_resolution, 1, MAX_SHADOW_RESOLUTION)
+        check_int("ssao_samples", self.ssao_samples, 2, MAX_SAMPLES)
         if self.ssao_samples % 2:
             raise ParameterError(f"ssao_samples must be even (the kernel is point-symmetric), got {self.ssao_samples}")
-        _check_int("ssao_tile", self.ssao_tile, 1, 16)
-        _check_int("noise_size", self.noise_size, 1, 256)
+        check_int("ssao_tile", self.ssao_tile, 1, MAX_TILE)
+        check_int("noise_size", self.noise_size, 1, 256)
         for name in ("shadow_bias", "noise_radius", "ssao_depth_tolerance"):
-            value = getattr(self, name)
-            if not isinstance(value, (int, float)) or not np.isfinite(value) or value < 0:
-                raise ParameterError(f"{name} must be a finite number >= 0, got {value!r}")
-        if self.ssao_radius is not None and (not np.isfinite(self.ssao_radius) or self.ssao_radius <= 0):
-            raise ParameterError(f"ssao_radius must be a finite number > 0, got {self.ssao_radius!r}")
+            check_real(name, getattr(self, name), 0.0)
+        check_optional_real("ssao_radius", self.ssao_radius, 0.0, lo_open=True)
         check_seed(self.seed)
-        if self.fill_rule not in FILL_RULES:
-            raise ParameterError(f"fill_rule must be one of {sorted(FILL_RULES)}, got {self.fill_rule!r}")
-        if self.shadow_batch_size is not None:
-            _check_int("shadow_batch_size", self.shadow_batch_size, 1, 4096)
+        check_choice("fill_rule", self.fill_rule, tuple(FILL_RULES))
+        check_optional_int("shadow_batch_size", self.shadow_batch_size, 1, MAX_LIGHTS)
+
+    def global_pass_options(self):
+        """The keyword arguments of :func:`~hybridocc.stages.shading.shade_global` these settings define."""
+        return dict(shadow_resolution=self.shadow_resolution, shadow_bias=self.shadow_bias,
+                    noise_radius=self.noise_radius, noise_size=self.noise_size, seed=self.seed,
+                    batch_size=self.shadow_batch_size, fill_rule=self.fill_rule)
 
     def ssao_radius_for(self, scene):
         """The SSAO radius used for ``scene`` (the explicit one, else 3% of its diagonal)."""
@@ -103,11 +112,6 @@ class RenderSettings:
         bounds = scene.bounds
         d = bounds[1] - bounds[0]
         return float(0.03 * np.sqrt((d[0] * d[0] + d[1] * d[1]) + d[2] * d[2]))
-
-
-def _check_int(name, value, lo, hi):
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not lo <= value <= hi:
-        raise ParameterError(f"{name} must be an integer in [{lo}, {hi}], got {value!r}")
 
 
 @dataclass(eq=False)
@@ -151,15 +155,6 @@ def available_memory():
     return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
 
 
-def file_digest(path):
-    """SHA-256 of a file's bytes."""
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
-
-
 def resolve_scene(scene):
     """``(Scene, description)`` from a Scene, a built-in name or a mesh path."""
     if isinstance(scene, Scene):
@@ -191,12 +186,32 @@ def resolve_probe(probe, layout="auto"):
     return resolved, info
 
 
+def resolve_lights(probe, light_list, n_lights, layout="auto", *, sample=True):
+    """``(probe, lights, description)``: the one rule for where a render's lights come from.
+
+    An explicit ``light_list`` (a :class:`Lights`) is used as it is, and the probe is not read
+    (returned as None); otherwise the probe is resolved (:func:`resolve_probe`) and, when
+    ``sample`` is true, sampled into ``n_lights`` lights (``sample=False`` -- the truth's level
+    "probe" -- returns the probe and lights None).
+    """
+    if light_list is not None and sample:
+        if not isinstance(light_list, Lights):
+            raise ParameterError(f"light_list must be a hybridocc.Lights, got {type(light_list).__name__}")
+        return None, light_list, {"source": "explicit light list"}
+    probe, info = resolve_probe(probe, layout)
+    return probe, (sample_probe(probe, n_lights) if sample else None), info
+
+
 def apply_overrides(settings, settings_class, overrides):
     """``settings`` (default ``settings_class()``) with keyword ``overrides`` replacing fields."""
-    try:
-        return replace(settings or settings_class(), **overrides)
-    except TypeError as exc:
-        raise ParameterError(str(exc)) from None
+    if settings is not None and not isinstance(settings, settings_class):
+        raise ParameterError(f"settings must be a hybridocc.{settings_class.__name__}, got {type(settings).__name__}")
+    known = {f.name for f in fields(settings_class)}
+    unknown = sorted(set(overrides) - known)
+    if unknown:
+        raise ParameterError(f"unknown {settings_class.__name__} parameter(s) {', '.join(unknown)}; "
+                             f"known: {', '.join(sorted(known))}")
+    return replace(settings or settings_class(), **overrides)
 
 
 def stopwatch(timings):
@@ -252,14 +267,7 @@ def render(scene="default", probe=None, *, settings=None, camera=None, light_lis
         raise ResourceError(f"this render needs about {need / 2**30:.1f} GiB but only {have / 2**30:.1f} GiB "
                             "are available; lower the image size, shadow resolution or shadow batch size")
     lap("load")
-    if light_list is None:
-        probe, inputs["probe"] = resolve_probe(probe, probe_layout)
-        lights = sample_probe(probe, settings.lights)
-    elif not isinstance(light_list, Lights):
-        raise ParameterError(f"light_list must be a hybridocc.Lights, got {type(light_list).__name__}")
-    else:
-        lights = light_list
-        inputs["probe"] = {"source": "explicit light list"}
+    _, lights, inputs["probe"] = resolve_lights(probe, light_list, settings.lights, probe_layout)
     lap("lights")
 
     gbuffer = rasterize(scene, camera, fill_rule=settings.fill_rule)
@@ -271,10 +279,7 @@ def render(scene="default", probe=None, *, settings=None, camera=None, light_lis
         if progress is not None:
             progress("shadow maps + global pass", done[0], len(lights))
 
-    global_pass = shade_global(scene, gbuffer, camera, lights, shadow_resolution=settings.shadow_resolution,
-                               shadow_bias=settings.shadow_bias, noise_radius=settings.noise_radius,
-                               noise_size=settings.noise_size, seed=settings.seed,
-                               batch_size=settings.shadow_batch_size, fill_rule=settings.fill_rule, progress=on_batch)
+    global_pass = shade_global(scene, gbuffer, camera, lights, progress=on_batch, **settings.global_pass_options())
     lap("global")
     timings.update({f"global.{k}": v for k, v in global_pass.timings.items()})
     ssao_radius = settings.ssao_radius_for(scene)

@@ -12,7 +12,7 @@ import trimesh
 import hybridocc as ho
 from hybridocc import animation as anim
 from hybridocc import cli
-from hybridocc.animated_scenes import BUILTIN_ANIMATIONS, banner_mesh, tube_mesh
+from hybridocc.animation.builtin import BUILTIN_ANIMATIONS, banner_mesh, tube_mesh
 from hybridocc.errors import HybridoccError, InputFileError, ParameterError, SceneError
 from hybridocc.io import buffer_digest, read_exr
 from hybridocc.pipeline import LAYERS, RenderSettings
@@ -69,20 +69,18 @@ def test_frames_carry_no_state_so_order_and_subset_do_not_matter(flag_frames):
 
 
 def test_the_light_list_is_sampled_once_and_render_never_samples(monkeypatch):
-    calls = []
-    real = anim.sample_probe
+    import hybridocc.pipeline
 
-    def counting(probe, n):
+    calls = []
+    real = hybridocc.pipeline.sample_probe
+
+    def counting(probe, n):  # every light list of the library is sampled here (pipeline.resolve_lights)
         calls.append(n)
         return real(probe, n)
 
-    def refuse(*args, **kwargs):
-        raise AssertionError("render() sampled the probe")
-
-    monkeypatch.setattr(anim, "sample_probe", counting)
-    monkeypatch.setattr("hybridocc.pipeline.sample_probe", refuse)
+    monkeypatch.setattr(hybridocc.pipeline, "sample_probe", counting)
     results = anim.render_animation("tube", frames=3, settings=SMALL)
-    assert calls == [SMALL.lights]
+    assert calls == [SMALL.lights]  # once for the animation, never in the three renders
     assert len(results) == 3 and all(r.lights is results[0].lights for r in results)
     assert results[0].inputs["probe"]["source"] == "builtin:default"
     assert set(results[0].timings) >= {"pose", "gbuffer", "global", "local"}
@@ -325,10 +323,10 @@ def test_write_animation_keeps_finished_frames_when_a_later_frame_fails(tmp_path
         raise HybridoccError("frame 1 went wrong")
 
     with pytest.raises(HybridoccError, match="went wrong"):
-        anim.write_animation(failing(), tmp_path / "out")
+        ho.write_animation(failing(), tmp_path / "out")
     assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["frame_0000"]
     with pytest.raises(ParameterError, match="no frames"):
-        anim.write_animation(iter(()), tmp_path / "empty")
+        ho.write_animation(iter(()), tmp_path / "empty")
     assert not (tmp_path / "empty").exists()
 
 
@@ -347,13 +345,13 @@ def test_frame_manifests_say_how_to_rebuild_the_frame(tmp_path, flag_frames):
 
 
 def test_a_mesh_sequence_frame_directory_verifies_like_a_standalone_render(tmp_path, monkeypatch):
-    from hybridocc.reproducibility import verify_manifest
+    from hybridocc.oracle.reproducibility import verify_manifest
 
     monkeypatch.chdir(tmp_path)
     tube = BUILTIN_ANIMATIONS["tube"]()
     export_frames(tmp_path, tube, ["t0.ply", "t1.ply"], [0, 3])
     seq = anim.load_mesh_sequence("t*.ply")
-    anim.write_animation(anim.iter_render_animation(seq, settings=SMALL), "out", preview="none")
+    ho.write_animation(anim.iter_render_animation(seq, settings=SMALL), "out", preview="none")
     manifest = json.loads((tmp_path / "out" / "animation.json").read_text())
     assert manifest["preview"] is None and not (tmp_path / "out" / "preview.gif").exists()
     frame = json.loads((tmp_path / "out" / "frame_0001" / "manifest.json").read_text())

@@ -59,7 +59,7 @@ def test_bad_input_prints_one_line_exits_2_and_writes_nothing(tmp_path, args, me
 
 
 def test_bad_probe_texels_are_reported(tmp_path):
-    from hybridocc.probe import Probe, save_probe
+    from hybridocc.model.probe import Probe, save_probe
 
     rad = np.ones((8, 16, 3), np.float32)
     path = tmp_path / "probe.exr"

@@ -9,9 +9,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
-from hybridocc.compare import (DEFAULT_TOLERANCES, FAILING_COLOUR, NONFINITE_COLOUR, TOLERATED_COLOUR, VIRIDIS,
-                               NonFiniteError, Tolerance, add_compare_parser, compare, default_tolerance, diff_image,
-                               preview_image, run_compare, ulp_distance)
+from hybridocc.oracle.compare import DEFAULT_TOLERANCES, FAILING_COLOUR, NONFINITE_COLOUR, TOLERATED_COLOUR, VIRIDIS, Tolerance, compare, default_tolerance, diff_image, preview_image, ulp_distance
+from hybridocc.errors import NonFiniteError
+from hybridocc.cli.compare import add_parser, run
 from hybridocc.errors import HybridoccError, ParameterError
 from hybridocc.pipeline import LAYERS
 
@@ -274,9 +274,9 @@ def test_previews_of_every_layer(sphere, layer):
 def cli(argv):
     """What hybridocc's main does with the compare command (HybridoccError -> one line, status 2)."""
     parser = argparse.ArgumentParser(prog="hybridocc")
-    add_compare_parser(parser.add_subparsers(dest="command", required=True))
+    add_parser(parser.add_subparsers(dest="command", required=True))
     try:
-        return run_compare(parser.parse_args(["compare", *argv]))
+        return run(parser.parse_args(["compare", *argv]))
     except HybridoccError as exc:
         print(f"hybridocc: error: {exc}", file=sys.stderr)
         return 2
@@ -285,7 +285,7 @@ def cli(argv):
 @pytest.fixture(scope="module")
 def render_dirs(tmp_path_factory, sphere):
     from hybridocc.io import write_exr
-    from hybridocc.output import write_render
+    from hybridocc.formats.render import write_render
 
     root = tmp_path_factory.mktemp("cli")
     write_render(sphere, root / "ref")

@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 from hybridocc.errors import InputFileError, ParameterError
-from hybridocc.export import (DESCRIPTIONS, ORACLE_NAME, add_export_parser, default_shadow_map_indices, export,
-                              load_export, parse_shadow_maps, run_export)
+from hybridocc.formats.oracle import DESCRIPTIONS, ORACLE_NAME, default_shadow_map_indices, export, load_export, parse_shadow_maps
+from hybridocc.cli.export import add_parser, run
 from hybridocc.io import buffer_digest, read_exr, read_json
 from hybridocc.pipeline import LAYERS, OUTPUT_FORMAT_VERSION
 
@@ -81,9 +81,9 @@ def test_parameters_are_json_and_round_trip_exactly(exported):
 
 
 def test_gbuffer_from_exported_geometry_and_camera(exported):
-    from hybridocc.camera import Camera
-    from hybridocc.raster import rasterize
-    from hybridocc.scene import Scene
+    from hybridocc.model.camera import Camera
+    from hybridocc.stages.raster import rasterize
+    from hybridocc.model.scene import Scene
 
     c = exported.parameters["camera"]
     camera = Camera(tuple(c["eye"]), tuple(c["target"]), tuple(c["up"]), c["fov_y"], c["near"], c["far"],
@@ -100,7 +100,7 @@ def test_gbuffer_from_exported_geometry_and_camera(exported):
 
 
 def test_world_positions_from_depth_and_the_exported_camera(exported):
-    from hybridocc import _shading_kernels as K
+    from hybridocc.stages import _shading_kernels as K
 
     c = exported.parameters["camera"]
     depth = npy(exported, "output_depth")
@@ -110,7 +110,7 @@ def test_world_positions_from_depth_and_the_exported_camera(exported):
 
 
 def test_shadow_frames_and_maps_from_exported_files(exported):
-    from hybridocc.shadow import ShadowFrames, fit_light_frames, render_shadow_maps
+    from hybridocc.stages.shadow import ShadowFrames, fit_light_frames, render_shadow_maps
 
     p = exported.parameters
     frames = fit_light_frames(npy(exported, "light_directions"), np.array(p["scene"]["bounds"]),
@@ -145,8 +145,8 @@ def test_light_view_and_projection_compose_to_the_map_matrix(exported):
 
 def test_global_pass_from_exported_tables(exported):
     """The light loop fed with nothing but exported arrays: noise texture, shifts, luminance, maps."""
-    from hybridocc import _shading_kernels as K
-    from hybridocc.shading import face_camera
+    from hybridocc.stages import _shading_kernels as K
+    from hybridocc.stages.shading import face_camera
 
     p = exported.parameters
     position = npy(exported, "output_position")
@@ -171,8 +171,8 @@ def test_global_pass_from_exported_tables(exported):
 
 
 def test_tables_are_the_stage_functions_outputs(exported):
-    from hybridocc.shading import noise_shifts, noise_texture
-    from hybridocc.ssao import dither_rotations, filter_taps, ssao_kernel
+    from hybridocc.stages.shading import noise_shifts, noise_texture
+    from hybridocc.stages.ssao import dither_rotations, filter_taps, ssao_kernel
 
     s = exported.settings
     assert same_bits(noise_texture(size=s.noise_size, seed=s.seed), npy(exported, "noise_texture"))
@@ -183,7 +183,7 @@ def test_tables_are_the_stage_functions_outputs(exported):
 
 
 def test_local_pass_and_combination_from_exported_tables(exported):
-    from hybridocc import _ssao_kernels as K
+    from hybridocc.stages import _ssao_kernels as K
 
     c, ssao = exported.parameters["camera"], exported.parameters["ssao"]
     depth = npy(exported, "output_depth")
@@ -212,7 +212,7 @@ def test_export_object_rebuilds_the_inputs(exported):
 
 
 def test_default_shadow_maps_are_first_brightest_last():
-    from hybridocc.lights import Lights
+    from hybridocc.model.lights import Lights
 
     d = np.array([[0, 1, 0], [1, 0, 0], [0, 0, 1], [0, -1, 0]], float)
     e = np.array([[1, 1, 1], [5, 5, 5], [2, 2, 2], [0, 0, 0]], float)
@@ -232,13 +232,13 @@ def test_bad_shadow_map_lists_are_refused(text):
 
 def parse(argv):
     parser = argparse.ArgumentParser(prog="hybridocc")
-    add_export_parser(parser.add_subparsers(dest="command", required=True))
+    add_parser(parser.add_subparsers(dest="command", required=True))
     return parser.parse_args(argv)
 
 
 def test_cli_export_writes_the_chosen_maps(tmp_path):
     out = tmp_path / "e"
-    assert run_export(parse(["export", "sphere", *CLI_SMALL, "--shadow-maps", "3,1", "--out", str(out)])) == 0
+    assert run(parse(["export", "sphere", *CLI_SMALL, "--shadow-maps", "3,1", "--out", str(out)])) == 0
     exp = load_export(out)
     assert list(exp["shadow_map_indices"]) == [1, 3] and exp["shadow_maps"].shape == (2, 64, 64)
     assert exp.parameters["scene"]["name"] == "sphere" and exp.settings.width == 64
@@ -250,7 +250,7 @@ def test_cli_export_accepts_every_render_option_with_the_same_default():
     commands = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
     render = commands.choices["render"]
     parser = argparse.ArgumentParser()
-    export_parser = add_export_parser(parser.add_subparsers())
+    export_parser = add_parser(parser.add_subparsers())
     options = {s for a in export_parser._actions for s in a.option_strings}
     wanted = {s for a in render._actions for s in a.option_strings} - {"-h", "--help", "--verify"}
     assert wanted <= options, wanted - options
@@ -271,12 +271,12 @@ def test_cli_bad_input_raises_and_writes_nothing(tmp_path, argv, message):
 
     out = tmp_path / "never"
     with pytest.raises(HybridoccError, match=message):
-        run_export(parse(["export", *CLI_SMALL, *argv, "--out", str(out)]))
+        run(parse(["export", *CLI_SMALL, *argv, "--out", str(out)]))
     assert not out.exists()
 
 
 def test_a_failing_writer_leaves_no_file(tmp_path, monkeypatch):
-    import hybridocc.io
+    import hybridocc.formats.render
 
     out = tmp_path / "e"
     out.mkdir()
@@ -285,7 +285,7 @@ def test_a_failing_writer_leaves_no_file(tmp_path, monkeypatch):
     def broken(path, image):
         raise InputFileError("disk full")
 
-    monkeypatch.setattr(hybridocc.io, "write_png", broken)
+    monkeypatch.setattr(hybridocc.formats.render, "write_png", broken)
     with pytest.raises(InputFileError, match="disk full"):
         export(out, "plane", **SMALL)
     assert sorted(p.name for p in out.iterdir()) == ["keep.txt"]

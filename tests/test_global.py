@@ -3,13 +3,13 @@ import numba
 import numpy as np
 import pytest
 
-from hybridocc.camera import Camera
-from hybridocc.lights import Lights, sample_probe
-from hybridocc.probe import uniform_probe
-from hybridocc.raster import rasterize
-from hybridocc.scene import plane_scene, sphere_scene
-from hybridocc.shading import noise_shifts, noise_texture, shade_global
-from hybridocc.shadow import fit_light_frames, light_basis, render_shadow_maps
+from hybridocc.model.camera import Camera
+from hybridocc.model.lights import Lights, sample_probe
+from hybridocc.model.probe import uniform_probe
+from hybridocc.stages.raster import rasterize
+from hybridocc.scenes import plane_scene, sphere_scene
+from hybridocc.stages.shading import noise_shifts, noise_texture, shade_global
+from hybridocc.stages.shadow import fit_light_frames, light_basis, render_shadow_maps
 
 
 def top_camera(height=10.0, fov=40.0, size=256):
@@ -131,7 +131,7 @@ def test_noise_smooths_the_shadow_border():
 
 
 def test_shadow_maps_are_streamed_within_the_memory_budget():
-    from hybridocc.shadow import DEFAULT_BATCH_BYTES, default_batch_size, iter_shadow_batches
+    from hybridocc.stages.shadow import DEFAULT_BATCH_BYTES, default_batch_size, iter_shadow_batches
 
     # 512 lights at 1024^2 would be 2 GiB of maps at once; the default batch holds 256 MiB
     batch = default_batch_size(1024, 512)

@@ -8,6 +8,7 @@ import OpenEXR
 import pytest
 
 from hybridocc import io
+from hybridocc.io import image
 from hybridocc.errors import HybridoccError, InputFileError, ParameterError
 
 H, W = 13, 17
@@ -226,7 +227,7 @@ def test_encode_srgb8_is_round_half_up_of_oetf():
     x = np.random.default_rng(3).random(100_000) ** 3
     want = np.floor(255.0 * io.srgb_oetf(x) + 0.5).astype(np.uint8)
     assert np.array_equal(io.encode_srgb8(x), want)
-    thresholds = io._srgb8_thresholds()
+    thresholds = image._srgb8_thresholds()
     # just below a threshold gives code j - 1, at the threshold code j
     assert np.array_equal(io.encode_srgb8(thresholds), np.arange(1, 256))
     assert np.array_equal(io.encode_srgb8(np.nextafter(thresholds, 0.0)), np.arange(0, 255))

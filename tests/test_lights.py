@@ -4,9 +4,8 @@ import numpy as np
 import pytest
 
 from hybridocc.errors import ParameterError, ProbeError
-from hybridocc.lights import MAX_LIGHTS, Lights, fibonacci_directions, sample_probe, texel_owners
-from hybridocc.probe import (Probe, default_probe, probe_integral, sun_direction, texel_directions,
-                             texel_solid_angles, uniform_probe)
+from hybridocc.model.lights import MAX_LIGHTS, Lights, fibonacci_directions, sample_probe, texel_owners
+from hybridocc.model.probe import Probe, default_probe, probe_integral, sun_direction, texel_directions, texel_solid_angles, uniform_probe
 
 
 def brute_force_owners(probe, directions):

@@ -76,7 +76,7 @@ def test_explicit_camera_and_lights_are_used():
 
 @pytest.mark.parametrize("overrides, match", [
     (dict(lights=0), "lights"), (dict(lights=4097), "lights"), (dict(lights=2.5), "lights"),
-    (dict(width=0), "width"), (dict(height=20000), "height"), (dict(shadow_resolution=0), "shadow resolution"),
+    (dict(width=0), "width"), (dict(height=20000), "height"), (dict(shadow_resolution=0), "shadow_resolution"),
     (dict(ssao_samples=7), "even"), (dict(ssao_radius=-1.0), "ssao_radius"), (dict(ssao_radius=float("nan")), "ssao_radius"),
     (dict(noise_radius=-1.0), "noise_radius"), (dict(shadow_bias=float("inf")), "shadow_bias"), (dict(seed=-1), "seed"),
     (dict(fill_rule="diamond"), "fill_rule"), (dict(no_such_option=1), "no_such_option"),

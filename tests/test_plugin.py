@@ -6,9 +6,9 @@ import pytest
 
 # In-process pytester runs remove the modules first imported inside them; numpy (and other
 # extension modules) cannot be imported twice, so import everything the inner runs use here.
-import hybridocc.compare  # noqa: F401
-import hybridocc.export  # noqa: F401
-import hybridocc.pytest_plugin  # noqa: F401
+import hybridocc.oracle.compare  # noqa: F401
+import hybridocc.formats.oracle  # noqa: F401
+import hybridocc.oracle.pytest_plugin  # noqa: F401
 import imageio.v3  # noqa: F401
 import numpy  # noqa: F401
 import skimage.metrics  # noqa: F401
@@ -17,7 +17,7 @@ pytest_plugins = ["pytester"]
 
 EXAMPLE = Path(__file__).resolve().parent.parent / "examples" / "gpu_oracle_test"
 # the plugin was imported above, before the inner sessions' assertion rewriting: silence that warning
-PLUGIN = ["-p", "hybridocc.pytest_plugin", "-W", "ignore::pytest.PytestAssertRewriteWarning"]
+PLUGIN = ["-p", "hybridocc.oracle.pytest_plugin", "-W", "ignore::pytest.PytestAssertRewriteWarning"]
 
 
 @pytest.fixture
@@ -73,7 +73,7 @@ def test_update_renders_each_reference_once_per_session(inner, shared_cache):
         import importlib
         import pytest
 
-        module = importlib.import_module("hybridocc.export")  # the module, even if re-exported by name
+        module = importlib.import_module("hybridocc.oracle.testing")  # where the fixture calls export
         CALLS = []
 
         @pytest.fixture(autouse=True, scope="module")

@@ -5,10 +5,9 @@ import numpy as np
 import OpenEXR
 import pytest
 
-from hybridocc import probe as P
+from hybridocc.model import probe as P
 from hybridocc.errors import HybridoccError, InputFileError, ParameterError, ProbeError
-from hybridocc.probe import (Probe, default_probe, load_probe, lookup, probe_integral, save_probe,
-                             sun_direction, texel_directions, texel_solid_angles, uniform_probe)
+from hybridocc.model.probe import Probe, default_probe, load_probe, lookup, probe_integral, save_probe, sun_direction, texel_directions, texel_solid_angles, uniform_probe
 
 FOUR_PI = 4.0 * np.pi
 

@@ -2,12 +2,13 @@
 import numpy as np
 import pytest
 
-from hybridocc import _raster_kernels as K
-from hybridocc.camera import Camera
+from hybridocc.stages import _raster_kernels as K
+from hybridocc.model.camera import Camera
 from hybridocc.errors import ParameterError
-from hybridocc.raster import interpolate, rasterize, rasterize_coverage
-from hybridocc.scene import Scene, default_scene
-from hybridocc.shading import reconstruct_positions
+from hybridocc.stages.raster import interpolate, rasterize, rasterize_coverage
+from hybridocc.model.scene import Scene
+from hybridocc.scenes import default_scene
+from hybridocc.stages.shading import reconstruct_positions
 
 import raster_reference
 
@@ -133,7 +134,7 @@ def test_triangle_crossing_the_near_plane_is_clipped():
 
 def test_reconstructed_positions_match_interpolated_positions():
     scene = default_scene()
-    from hybridocc.camera import frame_bounds
+    from hybridocc.model.camera import frame_bounds
     cam = frame_bounds(scene.bounds, 160, 120)
     g = rasterize(scene, cam)
     recon = reconstruct_positions(g.depth, cam).astype(np.float64)

@@ -13,7 +13,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from hybridocc import _raster_kernels as K
+from hybridocc.stages import _raster_kernels as K
 
 import raster_reference as ref
 
@@ -460,9 +460,9 @@ def test_triangle_around_the_eye_is_clipped_by_the_near_plane():
 def test_public_rasterize_matches_the_reference(scene, seed):
     """rasterize(): the kernel's G-buffer plus normals renormalised (section 7), through a
     Camera's own view-projection matrix."""
-    from hybridocc.camera import Camera
-    from hybridocc.raster import rasterize
-    from hybridocc.scene import Scene
+    from hybridocc.model.camera import Camera
+    from hybridocc.stages.raster import rasterize
+    from hybridocc.model.scene import Scene
 
     vertices, faces, _, width, height, _ = scene
     rng = np.random.default_rng(seed)

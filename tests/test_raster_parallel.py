@@ -15,8 +15,8 @@ from hypothesis import strategies as st
 
 import hybridocc as ho
 from hybridocc.errors import ParameterError
-from hybridocc.raster import rasterize, rasterize_coverage
-from hybridocc.scene import Scene
+from hybridocc.stages.raster import rasterize, rasterize_coverage
+from hybridocc.model.scene import Scene
 
 from test_raster_exact import one_thread  # noqa: F401 (an autouse fixture)
 from test_raster_exact import (assert_same_buffers, cases, kernel_gbuffer, perspective, perspective_triangle,

@@ -13,7 +13,7 @@ from hypothesis import assume, given
 from hypothesis import strategies as st
 from scipy.spatial import ConvexHull, Delaunay
 
-from hybridocc import _raster_kernels as K
+from hybridocc.stages import _raster_kernels as K
 
 import raster_reference as ref
 from test_raster_exact import one_thread  # noqa: F401 (an autouse fixture)

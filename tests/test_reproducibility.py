@@ -11,7 +11,7 @@ import pytest
 import hybridocc as ho
 from hybridocc.cli import main
 from hybridocc.pipeline import OUTPUT_FORMAT_VERSION
-from hybridocc.reproducibility import render_digests, verify_manifest
+from hybridocc.oracle.reproducibility import render_digests, verify_manifest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent / "golden"))
 from configs import CONFIGS, DIGESTS, compute  # noqa: E402
@@ -23,7 +23,7 @@ SMALL = dict(width=80, height=60, lights=24, shadow_resolution=96, ssao_samples=
 DIGEST_SCRIPT = """
 import json, sys
 import hybridocc as ho
-from hybridocc.reproducibility import render_digests
+from hybridocc.oracle.reproducibility import render_digests
 print(json.dumps(render_digests(ho.render("default", **json.loads(sys.argv[1])))))
 """
 
@@ -102,7 +102,7 @@ def test_render_verify_reports_match_and_mismatch_buffer_by_buffer(tmp_path, cap
 
 
 def test_verify_refuses_what_it_cannot_re_render(tmp_path):
-    result = ho.render(ho.scene.plane_scene(), width=16, height=12, lights=2, shadow_resolution=16, ssao_samples=2)
+    result = ho.render(ho.scenes.plane_scene(), width=16, height=12, lights=2, shadow_resolution=16, ssao_samples=2)
     ho.write_render(result, tmp_path)
     with pytest.raises(ho.InputFileError, match="in memory"):
         verify_manifest(tmp_path / "manifest.json")

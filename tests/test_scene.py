@@ -3,10 +3,12 @@ import numpy as np
 import pytest
 import trimesh
 
-from hybridocc.camera import frame_bounds
+from hybridocc.model.camera import frame_bounds
 from hybridocc.errors import InputFileError, SceneError
-from hybridocc.raster import rasterize
-from hybridocc.scene import default_scene, get_scene, load_scene, sphere_scene, srgb_to_linear
+from hybridocc.stages.raster import rasterize
+from hybridocc.scenes import default_scene, get_scene, sphere_scene
+from hybridocc.model.scene import load_scene
+from hybridocc.colour import srgb_to_linear
 
 
 def test_default_scene_has_about_100k_triangles_and_valid_arrays():

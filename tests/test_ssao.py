@@ -14,18 +14,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy import ndimage
 
-from hybridocc import _ssao_kernels as kernels
-from hybridocc.camera import Camera, view_depth_from_ndc
+from hybridocc.stages import _ssao_kernels as kernels
+from hybridocc.model.camera import Camera, view_depth_from_ndc
 from hybridocc.errors import ParameterError
-from hybridocc.ssao import (
-    DEFAULT_BIAS_FRACTION,
-    compute_ssao,
-    dither_rotations,
-    filter_ao,
-    filter_taps,
-    ssao_kernel,
-    view_positions,
-)
+from hybridocc.stages.ssao import DEFAULT_BIAS_FRACTION, compute_ssao, dither_rotations, filter_ao, filter_taps, ssao_kernel, view_positions
 
 # ---------------------------------------------------------------------------- scene helpers
 

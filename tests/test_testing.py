@@ -4,8 +4,7 @@ import pytest
 
 from hybridocc.errors import ParameterError
 from hybridocc.io import read_exr
-from hybridocc.testing import (CONFIGURATIONS, Reference, ReferenceMismatch, assert_matches_reference, configuration,
-                               reference)
+from hybridocc.testing import CONFIGURATIONS, Reference, ReferenceMismatch, assert_matches_reference, configuration, reference
 
 
 @pytest.fixture(scope="module")

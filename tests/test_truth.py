@@ -11,19 +11,21 @@ import subprocess
 import sys
 
 import numpy as np
+
+import hybridocc as ho
 import pytest
 
 from hybridocc.cli import main as cli_main
 
-from hybridocc.camera import Camera, frame_bounds
+from hybridocc.model.camera import Camera, frame_bounds
 from hybridocc.errors import HybridoccError, ParameterError
 from hybridocc.io import buffer_digest, read_exr
-from hybridocc.lights import Lights, sample_probe
+from hybridocc.model.lights import Lights, sample_probe
 from hybridocc.pipeline import LAYERS
-from hybridocc.probe import default_probe, uniform_probe
-from hybridocc.raster import rasterize
-from hybridocc.scene import plane_scene, sphere_scene
-from hybridocc.shading import shade_global
+from hybridocc.model.probe import default_probe, uniform_probe
+from hybridocc.stages.raster import rasterize
+from hybridocc.scenes import plane_scene, sphere_scene
+from hybridocc.stages.shading import shade_global
 
 try:
     import embreex  # noqa: F401
@@ -34,7 +36,7 @@ except ImportError:  # pragma: no cover - exercised only on machines without the
                       "set HYBRIDOCC_ALLOW_NO_EMBREE=1 to skip these tests explicitly") from None
 
 from hybridocc import truth  # noqa: E402
-from hybridocc.study_scenes import fins_scene  # noqa: E402
+from hybridocc.scenes.study import fins_scene  # noqa: E402
 
 
 def top_camera(height=10.0, fov=40.0, size=256):
@@ -108,19 +110,20 @@ def test_probe_level_on_an_unoccluded_plane_is_albedo_times_radiance():
 
 
 def test_probe_level_samples_inside_the_texels_of_an_angular_map():
-    from hybridocc.probe import Probe, lookup
+    from hybridocc.model.probe import Probe, lookup
 
     side = 32
     index = np.arange(side * side, dtype=np.float32).reshape(side, side)
     probe = Probe(np.stack([index + 1, index + 1, index + 1], -1), "angular")
-    table = truth._probe_table(probe)
+    from hybridocc.truth import _kernels
+    from hybridocc.truth.probe_level import _probe_table
+
+    table = _probe_table(probe)
     m = 4096
     directions = np.empty((m, 3), np.float32)
     strata, cosines, counts = np.empty(m, np.int64), np.empty(m), np.empty(1, np.int64)
-    truth._sample_probe_rays(np.zeros(1, np.int64), np.array([[0.0, 1.0, 0.0]], np.float32), 0, m, 0, table.cdf,
-                             table.guide, table.texel, table.total, table.layout, table.width, table.height,
-                             table.row_a, table.row_b, table.col_sin, table.col_cos, table.radius, table.terms,
-                             directions, strata, cosines, counts)
+    _kernels.sample_probe_rays(np.zeros(1, np.int64), np.array([[0.0, 1.0, 0.0]], np.float32), 0, m, 0, table,
+                               directions, strata, cosines, counts)
     found = lookup(probe, directions.astype(np.float64))[:, 0].astype(np.int64) - 1
     assert (found == table.texel[strata]).mean() > 0.999  # float32 directions may cross a texel edge
     # and a constant angular probe lights an open plane like albedo x radiance
@@ -240,7 +243,7 @@ def test_render_truth_writes_the_render_layer_layout(tmp_path):
     assert set(LAYERS) <= set(result.buffers) and set(truth.EXTRA_LAYERS) <= set(result.buffers)
     np.testing.assert_array_equal(result["final"], result["global"])
     assert (result["ao"] == 1).all()
-    manifest = truth.write_truth(result, tmp_path / "t")
+    manifest = ho.write_truth(result, tmp_path / "t")
     assert sorted(p.name for p in (tmp_path / "t").iterdir()) == ["buffers.exr", "final.png", "manifest.json",
                                                                   "truth_extra.exr"]
     layers = read_exr(tmp_path / "t" / "buffers.exr")

@@ -40,7 +40,7 @@ CONFIGS = {
 def compute(name):
     """Render a golden configuration and return its digest table."""
     import hybridocc as ho
-    from hybridocc.reproducibility import render_digests
+    from hybridocc.oracle.reproducibility import render_digests
 
     config = CONFIGS[name]
     scene = config["scene"]
@@ -55,7 +55,7 @@ def main():
     parser.add_argument("names", nargs="*", default=sorted(CONFIGS))
     args = parser.parse_args()
     from hybridocc.pipeline import OUTPUT_FORMAT_VERSION
-    from hybridocc.reproducibility import digests_json
+    from hybridocc.oracle.reproducibility import digests_json
 
     table = {"output_format_version": OUTPUT_FORMAT_VERSION,
              "configs": {name: {"description": CONFIGS[name]["description"], "digests": compute(name)}

@@ -1,0 +1,52 @@
+"""The ``hybridocc`` command line: the top layer, which nothing in the library imports.
+
+* ``hybridocc render [SCENE] [options]`` renders a scene (a built-in name or a mesh file) lit by
+  a light probe and writes ``buffers.exr``, ``final.png`` and ``manifest.json`` into ``--out``;
+  ``--verify MANIFEST`` re-renders a manifest and compares every buffer's bits.
+* ``hybridocc export`` writes everything a GPU implementation needs (docs/oracle.md).
+* ``hybridocc compare REF CANDIDATE`` compares two renders (exit 0 pass, 1 fail, 2 bad input).
+* ``hybridocc animate [SCENE ...] --frames N`` renders an animation (docs/animation.md).
+* ``hybridocc truth [SCENE]`` renders the ray-cast ground truth (docs/truth.md).
+
+One module per subcommand, each with ``add_parser(subparsers)`` and ``run(args)``; the shared
+options live in :mod:`._options`, the progress bars in :mod:`._progress`.  Bad input prints
+one line, ``hybridocc: error: ...``, and exits with status 2; nothing is written.
+"""
+import argparse
+import importlib
+import sys
+
+from ..errors import HybridoccError
+
+__all__ = ["COMMANDS", "build_parser", "main"]
+
+#: subcommand -> module of this package (imported when the parser is built)
+COMMANDS = {"render": "render", "export": "export", "compare": "compare", "animate": "animate", "truth": "truth"}
+
+
+def _command_module(name):
+    return importlib.import_module(f".{COMMANDS[name]}", __name__)
+
+
+def build_parser():
+    parser = argparse.ArgumentParser(prog="hybridocc", description="Reference renderer for hybrid self shadowing.")
+    commands = parser.add_subparsers(dest="command", required=True)
+    for name in COMMANDS:
+        _command_module(name).add_parser(commands)
+    return parser
+
+
+def main(argv=None):
+    args = build_parser().parse_args(argv)
+    try:
+        return _command_module(args.command).run(args)
+    except HybridoccError as exc:
+        print(f"hybridocc: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("hybridocc: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,60 @@
+"""``hybridocc animate``: an animation rendered frame by frame (docs/animation.md)."""
+import sys
+import time
+
+from ..animation import BUILTIN_ANIMATIONS, DEFAULT_FPS, get_animation, iter_render_animation
+from ..animation.model import _check_fps
+from ..formats.animation import ANIMATION_MANIFEST_NAME, PREVIEW_NAME, PREVIEWS, _check_out_dir, write_animation
+from ._options import add_settings_options, settings_from_args
+from ._progress import progress_bar
+
+
+def add_parser(subparsers):
+    """Add the ``animate`` sub-command to ``subparsers`` (from ``parser.add_subparsers``)."""
+    parser = subparsers.add_parser(
+        "animate", help="render an animation: per-frame EXR and PNG, an animated GIF preview",
+        description="Render the frames of an animation with hybrid self shadowing -- the light probe is sampled "
+                    "once, every frame is rendered from scratch with one fixed camera -- and write "
+                    "DIR/frame_KKKK/{buffers.exr,final.png,manifest.json} per frame, DIR/preview.gif and "
+                    "DIR/animation.json.")
+    parser.add_argument("scene", nargs="*", default=["flag"],
+                        help=f"built-in animation ({', '.join(sorted(BUILTIN_ANIMATIONS))}) or mesh files of one "
+                             "topology, one per frame, in order; quoted glob patterns are expanded and sorted "
+                             "naturally (default: flag)")
+    parser.add_argument("--frames", type=int, default=None, metavar="N",
+                        help="render frames 0..N-1 (default: all files of a sequence, one loop (2 s) of a built-in)")
+    parser.add_argument("--fps", type=float, default=DEFAULT_FPS, metavar="F",
+                        help="frames per second: the built-ins' time step, the preview's rate (default: %(default)g)")
+    parser.add_argument("--preview", default="gif", choices=PREVIEWS,
+                        help="animated preview of the tone-mapped frames (default: %(default)s)")
+    add_settings_options(parser, default_out="out/animation")
+    return parser
+
+
+def run(args):
+    """Run ``hybridocc animate`` from parsed ``args``; returns the exit status (0).
+
+    Raises HybridoccError for bad input (the CLI's ``main`` prints it and exits 2); every
+    input is checked and the first frame rendered before anything is written.
+    """
+    settings = settings_from_args(args)
+    fps = _check_fps(args.fps)
+    out_dir = _check_out_dir(args.out)
+    animation = get_animation(args.scene, fps=fps)
+    frames = animation.frame_indices(args.frames)
+    progress, close = progress_bar(args.quiet, frames=len(frames))
+    clock = time.perf_counter()
+    try:
+        results = iter_render_animation(animation, args.probe, frames=frames, settings=settings,
+                                        probe_layout=args.probe_layout, progress=progress)
+        manifest = write_animation(results, out_dir, preview=args.preview, fps=fps)
+    finally:
+        close()
+    if not args.quiet:
+        n = manifest["frame_count"]
+        last = manifest["frames"][-1]["dir"]
+        preview = f", {PREVIEW_NAME}" if manifest["preview"] else ""
+        print(f"wrote {n} frame(s) to {out_dir}/ ({manifest['frames'][0]['dir']} .. {last}{preview}, "
+              f"{ANIMATION_MANIFEST_NAME}; {manifest['timings_s']['frame_mean']:.2f} s per frame, "
+              f"{time.perf_counter() - clock:.1f} s in all)", file=sys.stderr)
+    return 0

@@ -1,0 +1,95 @@
+"""``hybridocc compare REF CANDIDATE``: the figures of every layer; exit 0 pass, 1 fail, 2 bad input."""
+from ..errors import ParameterError
+from ..io import write_json, write_png
+from ..oracle.compare import compare, load_layers
+
+
+def _output_name(path, layer, several):
+    if not several:
+        return path
+    root, dot, ext = str(path).rpartition(".")
+    return f"{root}.{layer}.{ext}" if dot else f"{path}.{layer}"
+
+
+def add_parser(subparsers):
+    """Add the ``compare`` command to the ``hybridocc`` argument parser's subparsers."""
+    parser = subparsers.add_parser(
+        "compare", help="compare a candidate's buffers with a reference; exit 0 pass, 1 fail, 2 bad input",
+        description="Compare the layers of CANDIDATE with those of REF (each a directory written by hybridocc "
+                    "render / export, an EXR file, or a .npy array) and print the figures: max and mean "
+                    "absolute error, RMSE, relative RMSE, PSNR, SSIM, max ULP distance, the pixels over the "
+                    "threshold and those failing after the position-tolerant test.  Tolerances default to "
+                    "the layer's (docs/oracle.md); the options override them.  Exit status: 0 if every layer "
+                    "passes, 1 if any fails, 2 on bad input (missing files or layers, sizes or dtypes that "
+                    "differ, NaN or Inf in the candidate unless --nonfinite fail).")
+    parser.add_argument("reference", metavar="REF", help="reference: directory with buffers.exr, .exr or .npy")
+    parser.add_argument("candidate", metavar="CANDIDATE", help="candidate: directory with buffers.exr, .exr or .npy")
+    parser.add_argument("--layer", action="append", default=None, metavar="NAME",
+                        help="layer to compare; repeat for several, 'all' for every layer of REF (default: final)")
+    parser.add_argument("--max-abs", type=float, default=None, metavar="X",
+                        help="absolute threshold per element (default: the layer's)")
+    parser.add_argument("--max-rel", type=float, default=None, metavar="X",
+                        help="relative threshold, times |reference| (default: the layer's)")
+    parser.add_argument("--max-ulp", type=int, default=None, metavar="N",
+                        help="an element also matches within N ULP (default: the layer's, usually none)")
+    parser.add_argument("--position-tolerance", type=int, default=None, metavar="D",
+                        help="a pixel may match one up to D pixels away, checked both ways (default: the layer's)")
+    parser.add_argument("--max-failing-fraction", type=float, default=None, metavar="F",
+                        help="pass when at most this fraction of pixels fail (default: the layer's)")
+    parser.add_argument("--data-range", default=None, metavar="R",
+                        help="data range of PSNR and SSIM: a number or pQ, the Q-th percentile of the reference "
+                             "minus its minimum (default: reference max - min)")
+    parser.add_argument("--nonfinite", choices=("error", "fail"), default="error",
+                        help="NaN or Inf in the candidate: bad input (exit 2) or failing pixels (default: %(default)s)")
+    parser.add_argument("--diff", default=None, metavar="FILE.png",
+                        help="write the diff heat map (with several layers: FILE.<layer>.png)")
+    parser.add_argument("--json", default=None, metavar="FILE", help="write the figures as JSON")
+    return parser
+
+
+def run(args):
+    """Run ``hybridocc compare``; returns the exit status 0 (pass) or 1 (fail).
+
+    Bad input raises :class:`~hybridocc.errors.HybridoccError`, which ``hybridocc``'s ``main``
+    prints and turns into status 2.
+    """
+    ref_layers, settings = load_layers(args.reference)
+    cand_layers, _ = load_layers(args.candidate)
+    names = args.layer or ["final"]
+    if "all" in names:
+        if None in ref_layers:
+            raise ParameterError(f"{args.reference}: a .npy file holds one array; name the layer with --layer")
+        names = list(ref_layers)
+    names = list(dict.fromkeys(names))
+    if (None in ref_layers or None in cand_layers) and len(names) > 1:
+        raise ParameterError("a .npy file holds one array: compare it as a single --layer")
+    pairs = []
+    for name in names:
+        pair = []
+        for what, path, layers in (("reference", args.reference, ref_layers), ("candidate", args.candidate,
+                                                                              cand_layers)):
+            if None in layers:
+                pair.append(layers[None])
+            elif name in layers:
+                pair.append(layers[name])
+            else:
+                raise ParameterError(f"{what} {path} has no layer {name!r} (it has: {', '.join(layers)})")
+        pairs.append((name, *pair))
+    samples = settings.get("ssao_samples") if isinstance(settings, dict) else None
+    results = []
+    for name, reference, candidate in pairs:
+        results.append(compare(reference, candidate, layer=name, max_abs=args.max_abs, max_rel=args.max_rel,
+                               max_ulp=args.max_ulp, position_tolerance=args.position_tolerance,
+                               max_failing_fraction=args.max_failing_fraction, data_range=args.data_range,
+                               ssao_samples=samples, nonfinite=args.nonfinite))
+    for result in results:
+        print(result.summary())
+    if args.diff:
+        for result in results:
+            write_png(_output_name(args.diff, result.layer, len(results) > 1), result.diff_image())
+    if args.json:
+        write_json(args.json, {"passed": all(results), "layers": [r.to_dict() for r in results]})
+    failed = [r.layer for r in results if not r]
+    print(f"{'FAIL' if failed else 'PASS'}: {len(results) - len(failed)} of {len(results)} layers pass"
+          + (f" (failing: {', '.join(failed)})" if failed else ""))
+    return 1 if failed else 0

@@ -1,0 +1,51 @@
+"""``hybridocc render [SCENE]``: render and write buffers.exr, final.png and manifest.json;
+``--verify MANIFEST`` re-renders a manifest and compares every buffer's bits."""
+import sys
+
+from ..formats.render import write_render
+from ..oracle.reproducibility import verify_manifest
+from ..pipeline import render
+from ._options import add_render_options, settings_from_args
+from ._progress import progress_bar
+
+__all__ = ["add_parser", "run"]
+
+
+def add_parser(subparsers):
+    parser = subparsers.add_parser(
+        "render", help="render a scene and write buffers.exr, final.png and manifest.json",
+        description="Render SCENE lit by a light probe with hybrid self shadowing (shadow-mapped probe "
+                    "lights x SSAO) and write DIR/buffers.exr (layers final, global, visibility, ao, ao_raw, "
+                    "depth, normal, albedo, position, triangle_id), DIR/final.png and DIR/manifest.json.")
+    add_render_options(parser)
+    parser.add_argument("--verify", metavar="MANIFEST", default=None,
+                        help="instead of rendering anew, re-render the configuration recorded in MANIFEST "
+                             "(a manifest.json) and report buffer by buffer whether the bits match; "
+                             "exit 0 if all match, 1 if any differs (other options are ignored)")
+    return parser
+
+
+def run_verify(args):
+    progress, close = progress_bar(args.quiet)
+    try:
+        report = verify_manifest(args.verify, progress=progress)
+    finally:
+        close()
+    print(report.format())
+    return 0 if report.ok else 1
+
+
+def run(args):
+    if args.verify is not None:
+        return run_verify(args)
+    settings = settings_from_args(args)
+    progress, close = progress_bar(args.quiet)
+    try:
+        result = render(args.scene, args.probe, settings=settings, probe_layout=args.probe_layout, progress=progress)
+    finally:
+        close()
+    write_render(result, args.out)
+    if not args.quiet:
+        total = sum(v for k, v in result.timings.items() if "." not in k)  # "global.*" are parts of "global"
+        print(f"wrote {args.out}/buffers.exr, final.png, manifest.json ({total:.2f} s)", file=sys.stderr)
+    return 0

@@ -1,0 +1,149 @@
+"""The directory of an animation: ``frame_KKKK/`` render directories, ``preview.gif`` and
+``animation.json`` (docs/animation.md)."""
+import os
+from dataclasses import asdict
+
+import numpy as np
+
+from .._validate import check_optional_real
+from ..animation.model import DEFAULT_FPS, _check_fps
+from ..errors import InputFileError, ParameterError
+from ..io import atomic_output_dir, auto_exposure, buffer_digest, tonemap_srgb, write_json
+from ..pipeline import OUTPUT_FORMAT_VERSION
+from .manifest import library_versions, lights_manifest
+from .render import write_render
+
+__all__ = ["FRAME_DIR_FORMAT", "PREVIEW_NAME", "ANIMATION_MANIFEST_NAME", "PREVIEWS", "write_animation"]
+
+
+#: frame directory name of frame k (4 digits, more when k >= 10000)
+FRAME_DIR_FORMAT = "frame_{:04d}"
+
+
+PREVIEW_NAME = "preview.gif"
+
+
+ANIMATION_MANIFEST_NAME = "animation.json"
+
+
+PREVIEWS = ("gif", "none")
+
+
+def _frame_seconds(timings):
+    return float(sum(v for k, v in timings.items() if "." not in k))  # "global.*" are parts of "global"
+
+
+def _check_out_dir(out_dir):
+    out_dir = os.fspath(out_dir)
+    if os.path.exists(out_dir) and not os.path.isdir(out_dir):
+        raise InputFileError(f"{out_dir}: output directory path exists and is not a directory")
+    return out_dir
+
+
+def write_animation(results, out_dir, *, preview="gif", fps=None, exposure=None):
+    """Write rendered frames as they come, then the preview and the animation manifest.
+
+    For each RenderResult (in order) ``out_dir/frame_KKKK/`` gets ``buffers.exr``,
+    ``final.png`` and ``manifest.json`` by :func:`hybridocc.output.write_render` -- the
+    same files ``hybridocc render`` writes, all or nothing per frame, ``final.png``
+    auto-exposed per frame.  After the last frame ``preview.gif`` (if asked for) and
+    ``animation.json`` appear together.  ``KKKK`` is the frame index, from
+    ``inputs["animation"]["frame"]`` (else the position), 4 digits or more.  Existing
+    files of other frames in ``out_dir`` are left alone; ``animation.json`` lists this run's.
+
+    Parameters
+    ----------
+    results : iterable of RenderResult
+        E.g. :func:`iter_render_animation`; consumed one at a time.
+    out_dir : str or os.PathLike
+        Created if missing.
+    preview : {"gif", "none"}, keyword-only
+        ``gif``: an endlessly looping GIF (Pillow via imageio) of the tone-mapped finals, all
+        with ONE exposure so frames compare; GIF delays are whole centiseconds.
+    fps : float, keyword-only; default: the results' ``inputs["animation"]["fps"]``, else 24
+    exposure : float, keyword-only; the preview's exposure, default the first frame's
+        :func:`hybridocc.io.auto_exposure`.
+
+    Returns
+    -------
+    dict
+        The animation manifest (also written as ``animation.json``).
+
+    Raises
+    ------
+    ParameterError
+        No results, a bad ``preview``/``fps``/``exposure``, or frames of different sizes.
+    InputFileError
+        ``out_dir`` is not a directory or cannot be written.
+    """
+    if preview not in PREVIEWS and preview is not None:
+        raise ParameterError(f"preview must be one of {PREVIEWS}, got {preview!r}")
+    preview = None if preview in (None, "none") else preview
+    if fps is not None:
+        fps = _check_fps(fps)
+    exposure = check_optional_real("exposure", exposure, 0.0, lo_open=True)
+    out_dir = _check_out_dir(out_dir)
+    entries, previews, first = [], [], None
+    used = set()
+    for position, result in enumerate(results):
+        info = result.inputs.get("animation", {})
+        k = int(info.get("frame", position))
+        directory = FRAME_DIR_FORMAT.format(k)
+        if directory in used:
+            raise ParameterError(f"frame {k} is written twice")
+        used.add(directory)
+        if first is None:
+            first = (result, fps if fps is not None else float(info.get("fps", DEFAULT_FPS)))
+            if exposure is None:
+                exposure = auto_exposure(result.buffers["final"])
+        elif result.buffers["final"].shape != first[0].buffers["final"].shape:
+            raise ParameterError(f"frame {k} is {result.buffers['final'].shape[:2]} pixels but the first frame is "
+                                 f"{first[0].buffers['final'].shape[:2]}")
+        manifest = write_render(result, os.path.join(out_dir, directory))
+        if preview:
+            previews.append(tonemap_srgb(result.buffers["final"], exposure=exposure))
+        entries.append({"frame": k, "time_s": info.get("time_s"), "dir": directory,
+                        "final_sha256": buffer_digest(result.buffers["final"]),
+                        "frame_s": round(_frame_seconds(result.timings), 6),
+                        "timings_s": manifest["timings_s"]})
+    if first is None:
+        raise ParameterError("no frames to write")
+    result, fps = first
+    camera = result.camera
+    frame_times = [e["frame_s"] for e in entries]
+    manifest = {
+        "format": "hybridocc-animation",
+        "output_format_version": OUTPUT_FORMAT_VERSION,
+        "name": result.inputs.get("animation", {}).get("name", "animation"),
+        "fps": fps,
+        "frame_count": len(entries),
+        "settings": asdict(result.settings),
+        "inputs": {"probe": result.inputs.get("probe"), "scene": result.inputs.get("scene")},
+        "camera": camera.to_dict(),
+        "lights": lights_manifest(result.lights),
+        "preview": None if not preview else {
+            "file": PREVIEW_NAME, "exposure": float(exposure), "frame_duration_ms": _gif_delay_ms(fps)},
+        "frames": entries,
+        "timings_s": {"frame_mean": round(float(np.mean(frame_times)), 6), "frame_min": min(frame_times),
+                      "frame_max": max(frame_times)},
+        "versions": library_versions(),
+    }
+    with atomic_output_dir(out_dir) as staging:
+        if preview:
+            _write_gif(staging.path(PREVIEW_NAME), previews, fps)
+        write_json(staging.path(ANIMATION_MANIFEST_NAME), manifest)
+    return manifest
+
+
+def _gif_delay_ms(fps):
+    """GIF frame delay: 1000 / fps rounded to whole centiseconds (the format's unit), >= 10 ms."""
+    return max(10, 10 * int(round(100.0 / fps)))
+
+
+def _write_gif(path, frames, fps):
+    import imageio.v3 as iio
+
+    try:
+        iio.imwrite(path, np.stack(frames), extension=".gif", duration=_gif_delay_ms(fps), loop=0)
+    except OSError as exc:
+        raise InputFileError(f"{path}: cannot write the GIF preview ({exc})") from exc

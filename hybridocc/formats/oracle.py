@@ -1,0 +1,404 @@
+"""``hybridocc export``: every input and every stage output a GPU implementation needs.
+
+Contract (docs/oracle.md, "Export"): :func:`export` renders a configuration with
+:func:`hybridocc.render` and writes, into one directory and all-or-nothing
+(:func:`hybridocc.io.atomic_output_dir`):
+
+* ``oracle.json`` -- the format name and version, every parameter (render settings, camera,
+  shadow-map, noise and SSAO parameters, derived scalars such as ``P00``, ``P11`` and the SSAO
+  bias), and an index of the arrays with dtype, shape, SHA-256 and a one-line description;
+* every array twice, as ``NAME.npy`` and as ``NAME.bin`` (raw little-endian, C order, no
+  header): the flattened geometry, camera matrices, the light list, the per-light shadow
+  frames (the normative 3 x 4 map matrices of :func:`hybridocc.fit_light_frames` and an
+  equivalent view / orthographic projection pair), texel sizes, depth ranges and windows, a
+  chosen subset of shadow maps, the noise texture and per-light tile shifts, the SSAO kernel,
+  dither rotations and filter taps, and every stage output ``output_<layer>`` for
+  :data:`hybridocc.pipeline.LAYERS`;
+* ``buffers.exr``, ``final.png`` and ``manifest.json`` exactly as ``hybridocc render`` writes
+  them, so an export directory is also a render directory (``hybridocc compare`` reads both).
+
+The tables come from the public stage functions (``fit_light_frames``, ``render_shadow_maps``,
+``noise_texture``, ``noise_shifts``, ``ssao_kernel``, ``dither_rotations``, ``filter_taps``)
+with the render's settings, so re-running the stages from the exported files alone gives the
+exported outputs bit for bit (tests/test_export.py proves it stage by stage).
+:func:`load_export` reads a directory back (:class:`Export`).
+"""
+import math
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .._version import __version__
+from ..colour import LUMINANCE, luminance
+from ..errors import InputFileError, ParameterError
+from ..io import atomic_output_dir, buffer_digest, describe_buffer, read_json, write_json
+from ..model.camera import Camera
+from ..model.lights import Lights
+from ..model.scene import Scene
+from ..pipeline import LAYERS, OUTPUT_FORMAT_VERSION, RenderSettings, apply_overrides, render
+from ..scenes import get_scene
+from ..stages.shading import noise_shifts, noise_texture
+from ..stages.shadow import FIT_MARGIN, ShadowFrames, fit_light_frames, light_basis, render_shadow_maps
+from ..stages.ssao import DEFAULT_BIAS_FRACTION, dither_rotations, filter_taps, ssao_kernel
+from .manifest import library_versions
+from .render import stage_render
+
+__all__ = ["FORMAT", "FORMAT_VERSION", "ORACLE_NAME", "export", "oracle_arrays", "default_shadow_map_indices",
+           "parse_shadow_maps", "light_view_projection", "Export", "load_export"]
+
+FORMAT = "hybridocc-oracle"
+#: version of the export directory's layout (file names, arrays, oracle.json keys)
+FORMAT_VERSION = 1
+ORACLE_NAME = "oracle.json"
+OUTPUT_PREFIX = "output_"
+
+#: one-line description of every exported array, in the order they are written
+DESCRIPTIONS = {
+    "scene_vertices": "(V, 3) world-space vertex positions",
+    "scene_indices": "(F, 3) vertex indices of each triangle (non-negative: may be read as uint32); "
+                     "triangle index = row, drawn in this order",
+    "scene_normals": "(V, 3) unit per-vertex normals",
+    "scene_albedo": "(V, 3) linear per-vertex albedo in [0, 1]",
+    "camera_view": "(4, 4) world-to-view matrix",
+    "camera_projection": "(4, 4) view-to-clip matrix, NDC z in [0, 1]",
+    "camera_view_projection": "(4, 4) world-to-clip = projection x view (summed left to right, what the "
+                              "rasterizer uses)",
+    "camera_view_to_world": "(3, 4) camera-to-world matrix used to reconstruct world positions",
+    "light_directions": "(N, 3) unit vectors towards the lights",
+    "light_irradiance": "(N, 3) RGB irradiance of each light",
+    "light_luminance": "(N,) Rec. 709 luminance of each light's irradiance (visibility weights)",
+    "shadow_matrices": "(N, 3, 4) world -> (x_texel, y_texel, depth) of each light's map (normative)",
+    "shadow_view": "(N, 4, 4) world-to-light-view matrix (rows e1, e2, d): camera looking along -d",
+    "shadow_projection": "(N, 4, 4) orthographic light-view-to-clip matrix, NDC z in [0, 1], window y down",
+    "shadow_texel_size": "(N,) world size of a shadow-map texel",
+    "shadow_depth_range": "(N,) world length of each map's depth range",
+    "shadow_windows": "(N, 6) u0, u1, v0, v1, t0, t1 of each light's window (derived, informative)",
+    "shadow_map_indices": "(M,) the lights whose maps are exported",
+    "shadow_maps": "(M, R, R) shadow maps of those lights, depth in [0, 1], 1 = empty",
+    "noise_texture": "(S, S, 2) lookup-noise offsets in the unit disk",
+    "noise_shifts": "(N, 2) per-light (row, col) offsets into the noise tile",
+    "ssao_kernel": "(K, 3) SSAO sample points in the unit ball, point-symmetric",
+    "ssao_rotations": "(T, T, 3, 3) dither rotation of each tile cell, acting on column vectors",
+    "ssao_filter_taps": "(2 (T // 2) + 1,) 1-D weights of the edge-aware filter",
+}
+OUTPUT_DESCRIPTIONS = {
+    "final": "(H, W, 3) global x ao", "global": "(H, W, 3) global part, linear RGB",
+    "visibility": "(H, W) luminance-weighted shadow visibility", "ao": "(H, W) filtered ambient occlusion",
+    "ao_raw": "(H, W) raw dithered ambient occlusion", "depth": "(H, W) NDC depth, 1 = background",
+    "normal": "(H, W, 3) interpolated unit normal (0 on background)",
+    "albedo": "(H, W, 3) interpolated albedo (0 on background)",
+    "position": "(H, W, 3) world position reconstructed from depth",
+    "triangle_id": "(H, W) index of the covering triangle, -1 = background",
+}
+
+
+# --------------------------------------------------------------------------------------------
+# The arrays
+# --------------------------------------------------------------------------------------------
+
+
+def default_shadow_map_indices(lights):
+    """The shadow maps exported by default: the first, the brightest (largest luminance) and the
+    last light, sorted, without repeats."""
+    e = np.asarray(lights.irradiance, np.float64)
+    return sorted({0, int(np.argmax(luminance(e))), len(e) - 1})
+
+
+def parse_shadow_maps(text, n_lights):
+    """Light indices from ``"0,5,17"``, ``"all"`` or ``"none"`` (None or ``"default"``: None).
+
+    Raises ParameterError for anything else or an index outside [0, n_lights).
+    """
+    if text is None or text == "default":
+        return None
+    if isinstance(text, str):
+        text = text.strip()
+        if text == "all":
+            return list(range(n_lights))
+        if text in ("none", ""):
+            return []
+        try:
+            indices = [int(part) for part in text.split(",")]
+        except ValueError:
+            raise ParameterError(f"shadow maps must be comma-separated light indices, 'all' or 'none', got {text!r}")
+    else:
+        indices = list(text)
+    for index in indices:
+        if isinstance(index, bool) or not isinstance(index, (int, np.integer)) or not 0 <= index < n_lights:
+            raise ParameterError(f"shadow-map index {index!r} is not a light index in [0, {n_lights - 1}]")
+    return sorted({int(i) for i in indices})
+
+
+def light_view_projection(frames, directions):
+    """A view and an orthographic projection per light that together give the map matrix.
+
+    ``view`` has rows (e1, e2, d) of the light basis (a camera at the origin looking along -d,
+    z_view = d.p = -t), ``projection`` maps the light's window to NDC x, y in [-1, 1] (with
+    y_ndc = 1 - 2 y_texel / R, so the usual window transform ``y_win = (1 - y_ndc) R / 2`` gives
+    texel rows) and t to NDC z in [0, 1].  ``viewport(projection @ view @ p)`` equals
+    ``frames.matrices @ p`` up to float64 rounding; the 3 x 4 map matrices are normative.
+
+    Returns
+    -------
+    views, projections : (N, 4, 4) float64
+    windows : (N, 6) float64, u0, u1, v0, v1, t0, t1
+    """
+    basis = light_basis(directions)  # rows e1, e2, -d
+    m = frames.matrices
+    size = frames.texel_size * frames.resolution
+    scale = frames.resolution / size
+    u0, v0 = -m[:, 0, 3] / scale, -m[:, 1, 3] / scale
+    t0 = -m[:, 2, 3] * frames.depth_range
+    n = len(m)
+    views = np.zeros((n, 4, 4))
+    views[:, 0, :3], views[:, 1, :3], views[:, 2, :3] = basis[:, 0], basis[:, 1], -basis[:, 2]
+    views[:, 3, 3] = 1.0
+    proj = np.zeros((n, 4, 4))
+    proj[:, 0, 0] = 2.0 / size
+    proj[:, 0, 3] = -2.0 * u0 / size - 1.0
+    proj[:, 1, 1] = -2.0 / size
+    proj[:, 1, 3] = 1.0 + 2.0 * v0 / size
+    proj[:, 2, 2] = -1.0 / frames.depth_range
+    proj[:, 2, 3] = -t0 / frames.depth_range
+    proj[:, 3, 3] = 1.0
+    windows = np.stack([u0, u0 + size, v0, v0 + size, t0, t0 + frames.depth_range], axis=1)
+    return views, proj, windows
+
+
+def oracle_arrays(result, scene, *, shadow_maps=None):
+    """Every exported array of a render, in memory: ``{name: numpy.ndarray}`` (see DESCRIPTIONS).
+
+    Parameters
+    ----------
+    result : RenderResult
+        From :func:`hybridocc.render` of ``scene``.
+    scene : Scene
+        The scene that was rendered.
+    shadow_maps : list of int or None, keyword-only
+        Lights whose maps to include; None = :func:`default_shadow_map_indices`.
+    """
+    settings, camera, lights = result.settings, result.camera, result.lights
+    n = len(lights)
+    indices = default_shadow_map_indices(lights) if shadow_maps is None else parse_shadow_maps(shadow_maps, n)
+    frames = fit_light_frames(lights.directions, scene.bounds, settings.shadow_resolution)
+    views, projections, windows = light_view_projection(frames, lights.directions)
+    e = np.ascontiguousarray(lights.irradiance, np.float64)
+    arrays = {
+        "scene_vertices": scene.vertices, "scene_indices": scene.faces, "scene_normals": scene.normals,
+        "scene_albedo": scene.albedo,
+        "camera_view": camera.view_matrix, "camera_projection": camera.projection_matrix,
+        "camera_view_projection": camera.view_projection, "camera_view_to_world": camera.view_to_world,
+        "light_directions": lights.directions, "light_irradiance": e,
+        "light_luminance": luminance(e),
+        "shadow_matrices": frames.matrices, "shadow_view": views, "shadow_projection": projections,
+        "shadow_texel_size": frames.texel_size, "shadow_depth_range": frames.depth_range,
+        "shadow_windows": windows, "shadow_map_indices": np.asarray(indices, np.int32),
+        "shadow_maps": render_shadow_maps(scene, frames, np.asarray(indices, np.int64), fill_rule=settings.fill_rule),
+        "noise_texture": noise_texture(size=settings.noise_size, seed=settings.seed),
+        "noise_shifts": noise_shifts(n, size=settings.noise_size, seed=settings.seed).astype(np.int32),
+        "ssao_kernel": ssao_kernel(settings.ssao_samples, seed=settings.seed),
+        "ssao_rotations": dither_rotations(tile=settings.ssao_tile, seed=settings.seed),
+        "ssao_filter_taps": filter_taps(settings.ssao_tile),
+    }
+    for layer in LAYERS:
+        arrays[OUTPUT_PREFIX + layer] = result.buffers[layer]
+    return {name: np.ascontiguousarray(array) for name, array in arrays.items()}
+
+
+def _parameters(result, scene, arrays):
+
+    settings, camera = result.settings, result.camera
+    proj = camera.projection_matrix
+    radius = float(result.inputs.get("ssao_radius", settings.ssao_radius_for(scene)))
+    return {
+        "scene": {"name": scene.name, "vertices": int(len(scene.vertices)), "triangles": int(scene.triangle_count),
+                  "bounds": scene.bounds.tolist()},
+        "camera": {"eye": list(camera.eye), "target": list(camera.target), "up": list(camera.up),
+                   "fov_y": camera.fov_y, "near": camera.near, "far": camera.far, "width": camera.width,
+                   "height": camera.height, "p00": float(proj[0, 0]), "p11": float(proj[1, 1])},
+        "lights": {"count": len(result.lights), "luminance_weights": [float(v) for v in LUMINANCE]},
+        "shadow": {"resolution": settings.shadow_resolution, "bias_texels": settings.shadow_bias,
+                   "noise_radius": settings.noise_radius, "half_texel_diagonal": 0.5 * math.sqrt(2.0),
+                   "fit_margin": FIT_MARGIN, "fill_rule": settings.fill_rule,
+                   "map_indices": [int(i) for i in arrays["shadow_map_indices"]]},
+        "noise": {"size": settings.noise_size, "seed": settings.seed},
+        "ssao": {"samples": settings.ssao_samples, "radius": radius, "bias": DEFAULT_BIAS_FRACTION * radius,
+                 "bias_fraction": DEFAULT_BIAS_FRACTION, "tile": settings.ssao_tile,
+                 "depth_tolerance": settings.ssao_depth_tolerance, "seed": settings.seed},
+    }
+
+
+def _array_entry(name, array):
+
+    entry = describe_buffer(array)
+    entry.update(npy=f"{name}.npy", bin=f"{name}.bin", byte_order="little")
+    entry["description"] = DESCRIPTIONS.get(name) or OUTPUT_DESCRIPTIONS.get(name[len(OUTPUT_PREFIX):], "")
+    return entry
+
+
+def _write_npy(path, array):
+    with open(path, "xb") as handle:
+        np.save(handle, array, allow_pickle=False)
+
+
+def _write_bin(path, array):
+    with open(path, "xb") as handle:
+        handle.write(np.ascontiguousarray(array, dtype=array.dtype.newbyteorder("<")).tobytes())
+
+
+def export(out_dir, scene="default", probe=None, *, settings=None, camera=None, probe_layout="auto",
+           shadow_maps=None, metadata=None, progress=None, **overrides):
+    """Render a configuration and write everything a GPU implementation needs into ``out_dir``.
+
+    Parameters
+    ----------
+    out_dir : str or os.PathLike
+        Created with its parents; files of an earlier export with the same names are replaced,
+        all or nothing.
+    scene, probe, settings, camera, probe_layout, progress, **overrides
+        As for :func:`hybridocc.render`.
+    shadow_maps : list of int, str or None, keyword-only
+        Lights whose shadow maps to write: indices, ``"0,5,17"``, ``"all"``, ``"none"``; None =
+        the first, the brightest and the last (:func:`default_shadow_map_indices`).
+    metadata : dict, optional
+        JSON-ready data stored under ``oracle.json``'s ``"metadata"`` key.
+
+    Returns
+    -------
+    dict
+        The content of ``oracle.json``.
+    """
+    resolved = apply_overrides(settings, RenderSettings, overrides)
+    if shadow_maps is not None:
+        parse_shadow_maps(shadow_maps, resolved.lights)  # validate before the render
+    result = render(scene, probe, settings=resolved, camera=camera, probe_layout=probe_layout, progress=progress)
+    scene_obj = getattr(result, "scene", None) or get_scene(scene)
+    arrays = oracle_arrays(result, scene_obj, shadow_maps=shadow_maps)
+    oracle = {
+        "format": FORMAT, "format_version": FORMAT_VERSION, "output_format_version": OUTPUT_FORMAT_VERSION,
+        "hybridocc_version": __version__, "settings": asdict(result.settings), "inputs": result.inputs,
+        "parameters": _parameters(result, scene_obj, arrays),
+        "arrays": {name: _array_entry(name, array) for name, array in arrays.items()},
+        "outputs": list(LAYERS), "versions": library_versions(),
+    }
+    if metadata is not None:
+        oracle["metadata"] = metadata
+    with atomic_output_dir(out_dir) as staging:
+        for name, array in arrays.items():
+            _write_npy(staging.path(f"{name}.npy"), array)
+            _write_bin(staging.path(f"{name}.bin"), array)
+        stage_render(staging, result)
+        write_json(staging.path(ORACLE_NAME), oracle)  # staged last: renamed last
+    return oracle
+
+
+# --------------------------------------------------------------------------------------------
+# Reading an export back
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class Export:
+    """An export directory read back: ``path``, ``meta`` (the content of oracle.json).
+
+    ``export[name]`` (or :meth:`array`) loads an array from its .npy file, checking dtype and
+    shape against the index; :meth:`array` with ``source="bin"`` reads the raw .bin instead.
+    The properties rebuild hybridocc objects from the files alone: ``settings``, ``camera``,
+    ``scene``, ``lights``, ``frames``; ``outputs`` holds every stage output.
+    """
+
+    path: Path
+    meta: dict
+
+    @property
+    def names(self):
+        """Names of the exported arrays."""
+        return list(self.meta["arrays"])
+
+    def _entry(self, name):
+        try:
+            return self.meta["arrays"][name]
+        except KeyError:
+            raise ParameterError(f"{self.path}: no exported array {name!r} (have: {', '.join(self.names)})") from None
+
+    def array(self, name, *, source="npy"):
+        """The array ``name`` from its ``.npy`` (default) or raw little-endian ``.bin`` file."""
+        if source not in ("npy", "bin"):
+            raise ParameterError(f"source must be 'npy' or 'bin', got {source!r}")
+        entry = self._entry(name)
+        file = self.path / entry[source]
+        try:
+            if source == "npy":
+                array = np.load(file, allow_pickle=False)
+            else:
+                array = np.fromfile(file, dtype=np.dtype(entry["dtype"]).newbyteorder("<"))
+                array = array.reshape(entry["shape"]).astype(entry["dtype"])
+        except (OSError, ValueError) as exc:
+            raise InputFileError(f"{file}: cannot read ({exc})") from None
+        if array.dtype.name != entry["dtype"] or list(array.shape) != entry["shape"]:
+            raise InputFileError(f"{file}: holds {array.dtype} {array.shape}, the index says "
+                                 f"{entry['dtype']} {tuple(entry['shape'])}")
+        return array
+
+    def __getitem__(self, name):
+        return self.array(name)
+
+    def verify(self):
+        """Check every .npy and .bin against the SHA-256 of the index; InputFileError if one differs."""
+        for name, entry in self.meta["arrays"].items():
+            for source in ("npy", "bin"):
+                if buffer_digest(self.array(name, source=source)) != entry["sha256"]:
+                    raise InputFileError(f"{self.path / entry[source]}: SHA-256 differs from {ORACLE_NAME}")
+
+    @property
+    def parameters(self):
+        return self.meta["parameters"]
+
+    @property
+    def settings(self):
+
+        return RenderSettings(**self.meta["settings"])
+
+    @property
+    def camera(self):
+
+        c = self.parameters["camera"]
+        return Camera(tuple(c["eye"]), tuple(c["target"]), tuple(c["up"]), c["fov_y"], c["near"], c["far"],
+                      c["width"], c["height"])
+
+    @property
+    def scene(self):
+
+        return Scene(self["scene_vertices"], self["scene_indices"], self["scene_normals"], self["scene_albedo"],
+                     self.parameters["scene"]["name"])
+
+    @property
+    def lights(self):
+
+        return Lights(self["light_directions"], self["light_irradiance"])
+
+    @property
+    def frames(self):
+
+        return ShadowFrames(self["shadow_matrices"], self["shadow_texel_size"], self["shadow_depth_range"],
+                            int(self.parameters["shadow"]["resolution"]))
+
+    @property
+    def outputs(self):
+        """``{layer: array}`` of every stage output."""
+        return {layer: self[OUTPUT_PREFIX + layer] for layer in self.meta["outputs"]}
+
+
+def load_export(path):
+    """Read an export directory's ``oracle.json``; returns an :class:`Export`.
+
+    Raises InputFileError when the directory or its index is missing, or was written in
+    another format version.
+    """
+    path = Path(path)
+    meta = read_json(path / ORACLE_NAME)
+    if meta.get("format") != FORMAT or meta.get("format_version") != FORMAT_VERSION:
+        raise InputFileError(f"{path / ORACLE_NAME}: not a {FORMAT} version {FORMAT_VERSION} index "
+                             f"(format {meta.get('format')!r}, version {meta.get('format_version')!r})")
+    return Export(path, meta)

@@ -1,0 +1,40 @@
+"""The directory of a render: ``buffers.exr`` (every layer), ``final.png`` and ``manifest.json``
+(docs/output_format.md), written all or nothing."""
+from pathlib import Path
+
+from ..io import atomic_output_dir, read_exr, read_json, tonemap_srgb, write_exr, write_json, write_png
+from ..pipeline import LAYERS, OUTPUT_FORMAT_VERSION
+from .manifest import EXR_NAME, MANIFEST_NAME, PNG_NAME, build_manifest
+
+__all__ = ["write_render", "read_render", "render_manifest", "stage_render"]
+
+
+def render_manifest(result):
+    """The manifest of a :class:`~hybridocc.pipeline.RenderResult` as a JSON-ready dict."""
+    return build_manifest(result, format="hybridocc-render", layers=LAYERS)
+
+
+def write_render(result, out_dir, *, png=True):
+    """Write ``buffers.exr`` (every layer), ``final.png`` and ``manifest.json`` into ``out_dir``.
+
+    Returns the manifest dict.  Nothing appears in ``out_dir`` unless every file was written.
+    """
+    with atomic_output_dir(out_dir) as staging:
+        return stage_render(staging, result, png=png)
+
+
+def stage_render(staging, result, *, png=True):
+    """Write a render's three files into an :class:`~hybridocc.io.OutputStaging`; returns the manifest."""
+    manifest = render_manifest(result)
+    write_exr(staging.path(EXR_NAME), {name: result.buffers[name] for name in LAYERS},
+              metadata={"hybridocc.output_format_version": str(OUTPUT_FORMAT_VERSION)})
+    if png:
+        write_png(staging.path(PNG_NAME), tonemap_srgb(result.buffers["final"]))
+    write_json(staging.path(MANIFEST_NAME), manifest)
+    return manifest
+
+
+def read_render(out_dir):
+    """``(buffers, manifest)`` read back from a directory written by :func:`write_render`."""
+    out_dir = Path(out_dir)
+    return read_exr(out_dir / EXR_NAME), read_json(out_dir / MANIFEST_NAME)

@@ -1,0 +1,199 @@
+"""The preview: deterministic tone mapping, sRGB encoding and PNG files.
+
+:func:`tonemap_srgb` maps linear RGB to sRGB uint8 deterministically: the curve uses only
+IEEE-exact arithmetic (+, *, /) in float64 and the sRGB OETF is evaluated by comparison
+against exactly computed code thresholds, so the output does not depend on the platform's
+``pow``/``log`` (docs/output_format.md).
+"""
+import decimal
+import functools
+import math
+
+import numpy as np
+
+from ..colour import luminance
+from ..errors import ParameterError
+from .atomic import write_bytes_atomic
+
+#: Auto exposure maps the median positive luminance to this value.
+MIDDLE_GREY = 0.18
+#: Linear value (after exposure) that the tone curve maps to 1.0 (display white).
+WHITE_POINT = 4.0
+
+_SRGB_LINEAR_LIMIT = 0.0031308
+
+
+def srgb_oetf(linear):
+    """The sRGB opto-electronic transfer function (IEC 61966-2-1), in float64.
+
+    ``12.92 x`` for ``x <= 0.0031308``, ``1.055 x**(1/2.4) - 0.055`` above; input clipped to
+    [0, 1] first.
+
+    Parameters
+    ----------
+    linear : array_like of float, any shape
+
+    Returns
+    -------
+    numpy.ndarray of float64, same shape, in [0, 1]
+    """
+    x = np.clip(np.asarray(linear, dtype=np.float64), 0.0, 1.0)
+    return np.where(x <= _SRGB_LINEAR_LIMIT, 12.92 * x,
+                    1.055 * np.power(x, 1.0 / 2.4) - 0.055)
+
+
+@functools.lru_cache(maxsize=1)
+def _srgb8_thresholds():
+    """float64 t[j-1], j = 1..255: code >= j exactly when x >= t[j-1].
+
+    t_j is the smallest double not below the exact inverse OETF of (j - 1/2) / 255, computed
+    with 60-digit decimal arithmetic, so searching x among the t_j gives round-half-up of
+    255 * OETF(x) evaluated in exact arithmetic.
+    """
+    thresholds = np.empty(255, dtype=np.float64)
+    with decimal.localcontext() as ctx:
+        ctx.prec = 60
+        D = decimal.Decimal
+        knee = D("12.92") * D("0.0031308")
+        for j in range(1, 256):
+            s = D(2 * j - 1) / D(510)
+            if s <= knee:
+                exact = s / D("12.92")
+            else:
+                exact = ((s + D("0.055")) / D("1.055")) ** D("2.4")
+            t = float(exact)
+            if D(t) < exact:
+                t = math.nextafter(t, math.inf)
+            thresholds[j - 1] = t
+    return thresholds
+
+
+def encode_srgb8(linear):
+    """Encode linear values in [0, 1] to 8-bit sRGB codes.
+
+    ``code = floor(255 * srgb_oetf(x) + 1/2)`` (round half up) evaluated exactly: the OETF is
+    never evaluated in floating point, x is compared against the 255 exact code thresholds.
+    Values are clipped to [0, 1] first.
+
+    Parameters
+    ----------
+    linear : numpy.ndarray of float, any shape, finite
+
+    Returns
+    -------
+    numpy.ndarray of uint8, same shape
+    """
+    x = np.asarray(linear)
+    if x.dtype.kind != "f":
+        raise ParameterError(f"encode_srgb8 needs a float array, got dtype {x.dtype}")
+    x = x.astype(np.float64)
+    if not np.all(np.isfinite(x)):
+        raise ParameterError("encode_srgb8 input holds NaN or Inf values")
+    return _encode_srgb8(np.clip(x, 0.0, 1.0))
+
+
+def _encode_srgb8(y):
+    """encode_srgb8 of a finite float64 array already clipped to [0, 1]."""
+    return np.searchsorted(_srgb8_thresholds(), y, side="right").astype(np.uint8)
+
+
+def _check_rgb(rgb, what):
+    if not isinstance(rgb, np.ndarray) or rgb.ndim != 3 or rgb.shape[2] != 3:
+        shape = getattr(rgb, "shape", None)
+        raise ParameterError(f"{what} needs an (H, W, 3) array, got shape {shape}")
+    if rgb.dtype.kind != "f":
+        raise ParameterError(f"{what} needs a float array, got dtype {rgb.dtype}")
+    x = rgb.astype(np.float64)
+    if not np.isfinite(x).all():
+        bad = int(np.count_nonzero(~np.isfinite(x)))
+        raise ParameterError(f"{what}: image holds {bad} NaN or Inf values")
+    return x
+
+
+def auto_exposure(rgb):
+    """The exposure :func:`tonemap_srgb` uses when none is given.
+
+    ``exposure = 0.18 / m`` where m is the lower median (the element of rank
+    ``(n - 1) // 2`` in ascending order) of the luminance ``0.2126 R + 0.7152 G + 0.0722 B``
+    (float64) over the n pixels with positive luminance; 1.0 when there are none.  A median is
+    an exact order statistic: robust to fireflies and to black background, and free of
+    platform-dependent ``log``/``exp``.
+
+    Parameters
+    ----------
+    rgb : numpy.ndarray, (H, W, 3), float, finite, linear
+
+    Returns
+    -------
+    float
+    """
+    return _auto_exposure(_check_rgb(rgb, "auto_exposure"))
+
+
+def _auto_exposure(x):
+    y = luminance(x)
+    positive = y[y > 0.0]
+    if positive.size == 0:
+        return 1.0
+    k = (positive.size - 1) // 2
+    return MIDDLE_GREY / float(np.partition(positive, k)[k])
+
+
+def tonemap_srgb(rgb, *, exposure=None):
+    """Deterministic 8-bit sRGB preview of a linear RGB image.
+
+    Per channel, in float64: ``x = max(c, 0) * exposure``, then the extended Reinhard curve
+    ``y = x (1 + x / W**2) / (1 + x)`` with white point ``W = 4`` (y(W) = 1), clipped to
+    [0, 1], then :func:`encode_srgb8` (exact sRGB OETF, round half up).
+
+    Parameters
+    ----------
+    rgb : numpy.ndarray, (H, W, 3), float32 (any float dtype), linear
+        Must be finite: NaN or Inf raise ParameterError.  Negative values are clipped to 0.
+    exposure : float, optional, keyword-only
+        Positive finite scale; default :func:`auto_exposure` (median luminance -> 0.18).  An
+        all-zero image gives a black preview.
+
+    Returns
+    -------
+    numpy.ndarray, (H, W, 3), uint8
+    """
+    x = _check_rgb(rgb, "tonemap_srgb")
+    if exposure is None:
+        exposure = _auto_exposure(x)
+    elif (isinstance(exposure, bool)
+          or not isinstance(exposure, (int, float, np.floating, np.integer))
+          or not math.isfinite(exposure) or exposure <= 0):
+        raise ParameterError(f"exposure must be a positive finite number, got {exposure!r}")
+    with np.errstate(over="ignore", invalid="ignore"):
+        np.maximum(x, 0.0, out=x)
+        x *= float(exposure)
+        y = x / (WHITE_POINT * WHITE_POINT)
+        y += 1.0
+        y *= x
+        x += 1.0
+        y /= x
+    y[np.isnan(y)] = 1.0  # inf / inf only where exposure * c overflowed: white
+    np.clip(y, 0.0, 1.0, out=y)
+    return _encode_srgb8(y)
+
+
+def write_png(path, image):
+    """Write an 8-bit gray or RGB image as PNG (via imageio), atomically.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+    image : numpy.ndarray, (H, W) or (H, W, 3), uint8
+    """
+    if not isinstance(image, np.ndarray) or image.dtype != np.uint8 or not (
+            image.ndim == 2 or (image.ndim == 3 and image.shape[2] == 3)):
+        raise ParameterError(
+            f"write_png needs a uint8 (H, W) or (H, W, 3) array, got "
+            f"{getattr(image, 'dtype', type(image).__name__)} {getattr(image, 'shape', '')}")
+    if image.shape[0] < 1 or image.shape[1] < 1:
+        raise ParameterError(f"write_png: empty image, shape {image.shape}")
+    import imageio.v3 as iio
+
+    data = iio.imwrite("<bytes>", np.ascontiguousarray(image), extension=".png")
+    write_bytes_atomic(path, data)

@@ -1,0 +1,44 @@
+"""Numba kernel of light sampling: the nearest light (largest dot product) of each probe texel."""
+import numpy as np
+from numba import prange
+
+from .._jit import ngjit_parallel
+
+
+@ngjit_parallel
+def nearest_light(texels, sorted_lights, sorted_index, out):
+    """For each texel, the light of largest dot product (ties to the lowest original index).
+
+    ``sorted_lights`` are the light directions ordered by increasing y (``sorted_index`` maps
+    back to the caller's indices).  From the light whose y is nearest the texel's, the scan
+    walks up and down the y order and stops in each direction at the first light whose upper
+    bound ``ty*ly + sqrt(1 - ty^2) sqrt(1 - ly^2)`` (= cos(theta_t - theta_l) for unit vectors,
+    which only decreases further along) is below the best dot so far minus ``margin``.  The
+    margin (1e-8) exceeds the effect of rounding and of the 1e-9 unit-length tolerance, so
+    every light that could win or tie is visited: the result is the exact argmax of the dot
+    product as computed, ``(tx*lx + ty*ly) + tz*lz``.
+    """
+    margin = 1e-8
+    n = sorted_lights.shape[0]
+    ly_all = sorted_lights[:, 1]
+    for m in prange(texels.shape[0]):
+        tx, ty, tz = texels[m, 0], texels[m, 1], texels[m, 2]
+        rt = np.sqrt(max(0.0, 1.0 - ty * ty))
+        start = np.searchsorted(ly_all, ty)
+        best = -np.inf
+        best_index = n + 1
+        for direction in range(2):
+            i = start if direction == 0 else start - 1
+            step = 1 if direction == 0 else -1
+            while 0 <= i < n:
+                lx, ly, lz = sorted_lights[i, 0], sorted_lights[i, 1], sorted_lights[i, 2]
+                bound = ty * ly + rt * np.sqrt(max(0.0, 1.0 - ly * ly))
+                if bound < best - margin:
+                    break
+                dot = (tx * lx + ty * ly) + tz * lz
+                index = sorted_index[i]
+                if dot > best or (dot == best and index < best_index):
+                    best = dot
+                    best_index = index
+                i += step
+        out[m] = best_index

@@ -1,0 +1,255 @@
+"""Directional lights sampled from a light probe ("sampling the light probe uniformly").
+
+Conventions (docs/probe_and_lights.md):
+
+* a light's ``direction`` is a float64 unit vector pointing **towards** the light, in the same
+  sense as :func:`hybridocc.probe.texel_directions`;
+* a light's ``irradiance`` (float64 RGB, >= 0) is the probe radiance integrated over the light's
+  cell, ``sum(radiance * solid_angle)`` over the texels assigned to it: the irradiance the
+  light delivers to a surface facing it.  A surface with normal n receives
+  ``irradiance * max(0, n . direction)`` from it (before shadowing);
+* light directions are the spherical Fibonacci lattice of :func:`fibonacci_directions`;
+* every texel of non-zero solid angle belongs to the light with the largest dot product
+  ``tx*lx + ty*ly + tz*lz`` (float64, left to right); ties go to the lowest light index;
+* so the lights' irradiances sum to :func:`hybridocc.probe.probe_integral` within float64
+  rounding (both are compensated sums in texel order, see ``_binned_integrals``).
+
+Between 1 and ``MAX_LIGHTS`` = 4096 lights.
+"""
+from dataclasses import dataclass
+
+import numpy as np
+
+from .. import _setup_math as smath
+from .._validate import check_int
+from ..errors import ParameterError
+from . import _lights_kernels as _k
+from .probe import binned_integrals, check_probe, texel_directions, texel_solid_angles
+
+MAX_LIGHTS = 4096
+#: tolerance on |direction| - 1
+UNIT_TOLERANCE = 1e-9
+#: golden ratio (1 + sqrt 5) / 2, float64
+GOLDEN_RATIO = (1.0 + 5.0 ** 0.5) / 2.0
+
+
+def _check_count(n):
+    return check_int("number of lights", n, 1, MAX_LIGHTS)
+
+
+def _check_directions(directions, what="light directions"):
+    d = np.asarray(directions)
+    if d.dtype.kind not in "fiu":
+        raise ParameterError(f"{what} must be a real numeric array, got dtype {d.dtype}")
+    d = np.array(d, dtype=np.float64, order="C", copy=True)
+    if d.ndim != 2 or d.shape[1] != 3:
+        raise ParameterError(f"{what} must have shape (N, 3), got {d.shape}")
+    if not (1 <= d.shape[0] <= MAX_LIGHTS):
+        raise ParameterError(f"number of lights must be in [1, {MAX_LIGHTS}], got {d.shape[0]}")
+    if not np.all(np.isfinite(d)):
+        raise ParameterError(f"{what} must be finite")
+    norm = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] + d[:, 2] * d[:, 2])
+    worst = int(np.argmax(np.abs(norm - 1.0)))
+    if abs(norm[worst] - 1.0) > UNIT_TOLERANCE:
+        raise ParameterError(f"{what} must be unit vectors (within {UNIT_TOLERANCE}); "
+                             f"direction {worst} has length {norm[worst]!r}")
+    return d
+
+
+@dataclass(frozen=True, eq=False)
+class Lights:
+    """N directional lights.
+
+    Parameters
+    ----------
+    directions : (N, 3) array_like
+        Unit vectors (|d| - 1 within 1e-9) pointing towards the lights; 1 <= N <= 4096.
+    irradiance : (N, 3) array_like
+        RGB irradiance each light delivers to a surface facing it, finite, >= 0.
+
+    Both are stored as read-only C-contiguous float64 copies.
+
+    Raises
+    ------
+    ParameterError
+        Wrong shapes, N out of range, non-finite values, non-unit directions, negative
+        irradiance.
+    """
+
+    directions: np.ndarray
+    irradiance: np.ndarray
+
+    def __post_init__(self):
+        d = _check_directions(self.directions)
+        e = np.asarray(self.irradiance)
+        if e.dtype.kind not in "fiu":
+            raise ParameterError(f"light irradiance must be a real numeric array, got dtype {e.dtype}")
+        e = np.array(e, dtype=np.float64, order="C", copy=True)
+        if e.shape != d.shape:
+            raise ParameterError(f"light irradiance must have shape {d.shape} (like directions), got {e.shape}")
+        if not np.all(np.isfinite(e)):
+            raise ParameterError("light irradiance must be finite")
+        if np.any(e < 0):
+            raise ParameterError(f"light irradiance must be >= 0; {int((e < 0).any(axis=1).sum())} lights are negative")
+        d.setflags(write=False)
+        e.setflags(write=False)
+        object.__setattr__(self, "directions", d)
+        object.__setattr__(self, "irradiance", e)
+
+    @classmethod
+    def single(cls, direction, irradiance=1.0):
+        """One light.
+
+        Parameters
+        ----------
+        direction : 3-sequence of float
+            Towards the light; any finite non-zero vector, normalised here.
+        irradiance : float or 3-sequence of float
+            RGB irradiance (a number means grey), finite, >= 0.
+
+        Returns
+        -------
+        Lights
+            With N = 1.
+        """
+        d = np.asarray(direction, dtype=np.float64)
+        if d.shape != (3,) or not np.all(np.isfinite(d)):
+            raise ParameterError(f"light direction must be 3 finite numbers, got {direction!r}")
+        norm = np.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
+        if norm == 0.0:
+            raise ParameterError("light direction must be a non-zero vector")
+        e = np.asarray(irradiance, dtype=np.float64)
+        if e.shape not in ((), (3,)):
+            raise ParameterError(f"light irradiance must be a number or 3 numbers, got shape {e.shape}")
+        return cls((d / norm)[None, :], np.broadcast_to(e, (3,))[None, :])
+
+    def __len__(self):
+        return self.directions.shape[0]
+
+    @property
+    def total_irradiance(self):
+        """``irradiance.sum(axis=0)``, (3,) float64."""
+        return self.irradiance.sum(axis=0)
+
+    def __repr__(self):
+        return f"Lights(n={len(self)}, total_irradiance={self.total_irradiance.tolist()})"
+
+
+def fibonacci_directions(n):
+    """The spherical Fibonacci lattice: n deterministic, nearly uniform unit vectors.
+
+    For i = 0 .. n-1, in float64 with NumPy::
+
+        y_i   = 1 - (2 i + 1) / n
+        r_i   = sqrt(1 - y_i^2)
+        phi_i = 2 pi frac(i / g^2),   g = (1 + sqrt 5) / 2,  1/g^2 = 2 - g
+        d_i   = (r_i sin phi_i, y_i, -r_i cos phi_i)
+
+    so consecutive points turn by the golden angle 2 pi / g^2 (about 137.5 deg), phi is measured
+    like the lat-long azimuth (from -Z towards +X), and the y_i are the centres of n equal-area
+    bands from +Y (i = 0) to -Y.  n = 1 gives the single direction (0, 0, -1).
+
+    Parameters
+    ----------
+    n : int
+        In [1, 4096].
+
+    Returns
+    -------
+    (n, 3) float64
+    """
+    n = _check_count(n)
+    i = np.arange(n, dtype=np.float64)
+    y = 1.0 - (2.0 * i + 1.0) / n
+    r = np.sqrt(np.maximum(1.0 - y * y, 0.0))
+    phi = 2.0 * np.pi * np.mod(i * (2.0 - GOLDEN_RATIO), 1.0)
+    return np.stack([r * smath.sin(phi), y, -r * smath.cos(phi)], axis=1)
+
+
+def _nearest_light(texels, lights):
+    """Index of the light with the largest dot product with each texel direction.
+
+    Parameters
+    ----------
+    texels : (M, 3) float64
+        Unit texel directions.
+    lights : (N, 3) float64
+        Validated light directions.
+
+    Returns
+    -------
+    (M,) int64
+        ``argmax_j (tx*lx_j + ty*ly_j) + tz*lz_j``, ties to the lowest j (see
+        ``_lights_kernels.nearest_light``; the scan costs about sqrt(N) dot products per texel for
+        well-spread lights, up to N for lights that share one y).
+    """
+    order = np.argsort(lights[:, 1], kind="stable").astype(np.int64)
+    out = np.empty(texels.shape[0], np.int64)
+    _k.nearest_light(np.ascontiguousarray(texels), np.ascontiguousarray(lights[order]), order, out)
+    return out
+
+
+def texel_owners(probe, directions):
+    """Which light each texel belongs to.
+
+    Parameters
+    ----------
+    probe : Probe
+    directions : (N, 3) array_like
+        Unit light directions (e.g. ``fibonacci_directions(n)`` or ``lights.directions``).
+
+    Returns
+    -------
+    (H, W) int64
+        The index of the light with the largest dot product with the texel direction (ties to
+        the lowest index), or -1 for texels of zero solid angle (outside an angular map's disc).
+    """
+    check_probe(probe)
+    return _owners(probe, _check_directions(directions), texel_solid_angles(probe).ravel()).reshape(probe.shape)
+
+
+def _owners(probe, lights, omega):
+    """(H*W,) int64 owners (row-major), -1 where ``omega`` is 0."""
+    keep = np.flatnonzero(omega > 0.0)
+    owner = np.full(omega.size, -1, np.int64)
+    owner[keep] = _nearest_light(texel_directions(probe).reshape(-1, 3)[keep], lights)
+    return owner
+
+
+def sample_probe(probe, n):
+    """Sample a probe into n directional lights ("sampling the light probe uniformly").
+
+    Directions: ``fibonacci_directions(n)``.  Every texel of non-zero solid angle is assigned
+    to its nearest light (:func:`texel_owners`: largest dot product, ties to the lowest index);
+    a light's irradiance is the compensated float64 sum, in row-major texel order, of
+    ``radiance * solid_angle`` over its texels.  A light that receives no texel (more lights
+    than texels) has zero irradiance.  Hence ``lights.irradiance.sum(axis=0)`` equals
+    ``probe_integral(probe)`` within float64 rounding.
+
+    Parameters
+    ----------
+    probe : Probe
+    n : int
+        Number of lights, in [1, 4096].
+
+    Returns
+    -------
+    Lights
+
+    Raises
+    ------
+    ParameterError
+        ``n`` not an integer in [1, 4096].
+    ProbeError
+        ``probe`` is not a Probe.
+    """
+    check_probe(probe)
+    n = _check_count(n)
+    directions = fibonacci_directions(n)
+    omega = texel_solid_angles(probe).ravel()
+    owner = _owners(probe, directions, omega)
+    irradiance = binned_integrals(owner, probe.radiance.reshape(-1, 3), omega, n)
+    return Lights(directions, irradiance)
+
+
+__all__ = ["Lights", "MAX_LIGHTS", "fibonacci_directions", "sample_probe", "texel_owners"]

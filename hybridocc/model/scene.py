@@ -1,0 +1,206 @@
+"""Scenes: anything trimesh loads, flattened to float32/int32 arrays.
+
+A :class:`Scene` is one triangle soup in world space (right-handed, +Y up):
+
+* ``vertices`` (V, 3) float32, ``normals`` (V, 3) float32 unit per-vertex normals,
+  ``albedo`` (V, 3) float32 linear RGB in [0, 1], ``faces`` (F, 3) int32 vertex indices.
+
+Triangles are double-sided: nothing here or downstream culls by winding.  Open, non-manifold
+meshes with duplicated faces or T-junctions are accepted as they are (nothing is merged,
+repaired or reordered), but NaN/Inf vertices, out-of-range indices, empty meshes and meshes
+with no triangle of non-zero area are refused with :class:`~hybridocc.errors.SceneError`.
+
+Loading (:func:`load_scene`) goes through ``trimesh.load(..., force="scene")``, so OBJ, PLY,
+STL, OFF and GLB/glTF work, scene graphs included: every node's transform is applied by
+``trimesh.Scene.dump``.  Normals are the file's own where it has them, else trimesh's
+area-weighted vertex normals.  Albedo is, in order of preference: vertex colours, the texture
+sampled at the vertices' UVs (``TextureVisuals.to_color``), the material's base/diffuse colour,
+else 0.8 grey.  Colours in files are taken as sRGB-encoded and converted to linear.
+"""
+import hashlib
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import trimesh
+
+from ..colour import srgb_to_linear
+from ..errors import InputFileError, SceneError
+
+DEFAULT_ALBEDO = 0.8
+
+
+@dataclass(frozen=True, eq=False)
+class Scene:
+    """A triangle scene as flat arrays (see the module docstring for dtypes and shapes)."""
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    normals: np.ndarray
+    albedo: np.ndarray
+    name: str = "scene"
+
+    def __post_init__(self):
+        v = np.ascontiguousarray(self.vertices, np.float32)
+        f = np.ascontiguousarray(self.faces, np.int32) if np.size(self.faces) else np.zeros((0, 3), np.int32)
+        if v.ndim != 2 or v.shape[1] != 3 or len(v) == 0:
+            raise SceneError(f"scene {self.name!r}: vertices must be a non-empty (V, 3) array, got shape {np.shape(self.vertices)}")
+        if f.ndim != 2 or f.shape[1] != 3 or len(f) == 0:
+            raise SceneError(f"scene {self.name!r} has no triangles (faces shape {np.shape(self.faces)})")
+        bad = ~np.isfinite(v).all(axis=1)
+        if bad.any():
+            raise SceneError(f"scene {self.name!r}: {int(bad.sum())} vertices are NaN or Inf (first: vertex {int(np.argmax(bad))})")
+        if f.min() < 0 or f.max() >= len(v):
+            raise SceneError(f"scene {self.name!r}: face indices must lie in [0, {len(v) - 1}], found [{f.min()}, {f.max()}]")
+        n = _as_vertex_array(self.normals, len(v), "normals", self.name)
+        a = _as_vertex_array(self.albedo, len(v), "albedo", self.name)
+        if not np.isfinite(n).all() or not np.isfinite(a).all():
+            raise SceneError(f"scene {self.name!r}: normals and albedo must be finite")
+        if (a < 0).any() or (a > 1).any():
+            raise SceneError(f"scene {self.name!r}: albedo must lie in [0, 1]")
+        if not (triangle_areas(v, f) > 0).any():
+            raise SceneError(f"scene {self.name!r}: all {len(f)} triangles are degenerate (zero area)")
+        for field, value in (("vertices", v), ("faces", f), ("normals", n), ("albedo", a)):
+            value.setflags(write=False)
+            object.__setattr__(self, field, value)
+
+    @property
+    def bounds(self):
+        """(2, 3) float64: the minimum and maximum corner of the axis-aligned bounding box."""
+        return np.stack([self.vertices.min(axis=0), self.vertices.max(axis=0)]).astype(np.float64)
+
+    @property
+    def triangle_count(self):
+        return len(self.faces)
+
+    def digest(self):
+        """SHA-256 over the little-endian bytes of vertices, faces, normals and albedo, in that order."""
+        h = hashlib.sha256()
+        for array in (self.vertices, self.faces, self.normals, self.albedo):
+            h.update(np.ascontiguousarray(array).astype(array.dtype.newbyteorder("<")).tobytes())
+        return h.hexdigest()
+
+    def with_vertices(self, vertices, normals=None):
+        """The same topology and albedo with new vertex positions (and normals, else recomputed)."""
+        if normals is None:
+            normals = vertex_normals(vertices, self.faces)
+        return Scene(vertices, self.faces, normals, self.albedo, self.name)
+
+
+def _as_vertex_array(values, count, what, name):
+    arr = np.ascontiguousarray(values, np.float32)
+    if arr.shape != (count, 3):
+        raise SceneError(f"scene {name!r}: {what} must have shape ({count}, 3), got {arr.shape}")
+    return arr
+
+
+def triangle_areas(vertices, faces):
+    """(F,) float64 triangle areas."""
+    v = np.asarray(vertices, np.float64)
+    tri = v[np.asarray(faces)]
+    return 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+
+
+def vertex_normals(vertices, faces):
+    """(V, 3) float32 area-weighted vertex normals; vertices on no triangle get +Y."""
+    v = np.asarray(vertices, np.float64)
+    f = np.asarray(faces, np.int64)
+    tri = v[f]
+    face_n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])  # length = 2 x area
+    acc = np.zeros_like(v)
+    for corner in range(3):  # np.add.at accumulates in index order: deterministic
+        np.add.at(acc, f[:, corner], face_n)
+    return normalize_or_up(acc)
+
+
+def normalize_or_up(n):
+    n = np.asarray(n, np.float64)
+    length = np.sqrt((n[:, 0] * n[:, 0] + n[:, 1] * n[:, 1]) + n[:, 2] * n[:, 2])[:, None]  # fixed order
+    out = np.where(length > 0, n / np.where(length > 0, length, 1.0), np.array([0.0, 1.0, 0.0]))
+    return out.astype(np.float32)
+
+
+# --------------------------------------------------------------------------- loading
+
+
+def load_scene(path):
+    """Load a mesh or scene file into a :class:`Scene`.
+
+    Parameters
+    ----------
+    path : str or Path
+        Any format trimesh loads (OBJ, PLY, STL, OFF, GLB/glTF, ...).
+
+    Raises
+    ------
+    InputFileError
+        The file is missing or trimesh cannot read it.
+    SceneError
+        It holds no triangles, non-finite vertices, or only degenerate triangles.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise InputFileError(f"scene file not found: {path}")
+    try:
+        loaded = trimesh.load(str(path), force="scene", process=False)
+        meshes = [g for g in loaded.dump() if isinstance(g, trimesh.Trimesh) and len(g.faces)]
+    except Exception as exc:  # trimesh raises many types for unreadable files
+        raise InputFileError(f"cannot read scene file {path}: {exc}") from None
+    if not meshes:
+        raise SceneError(f"scene file {path} contains no triangle mesh")
+    return concatenate_parts([_flatten_mesh(m, path) for m in meshes], name=path.stem)
+
+
+def _flatten_mesh(mesh, path):
+    vertices = np.asarray(mesh.vertices, np.float64)
+    faces = np.asarray(mesh.faces, np.int64)
+    if not np.isfinite(vertices).all():
+        raise SceneError(f"scene file {path}: NaN or Inf vertex coordinates")
+    if "vertex_normals" in mesh._cache and len(mesh.vertex_normals) == len(vertices):
+        normals = normalize_or_up(mesh.vertex_normals)  # the file's own normals
+    else:
+        normals = vertex_normals(vertices, faces)
+    return vertices, faces, normals, _mesh_albedo(mesh, len(vertices))
+
+
+def _mesh_albedo(mesh, count):
+    visual = mesh.visual
+    rgb = None
+    try:
+        if visual.kind == "vertex":
+            rgb = np.asarray(visual.vertex_colors)[:, :3]
+        elif visual.kind == "texture":
+            material = getattr(visual, "material", None)
+            if getattr(material, "image", None) is not None or getattr(material, "baseColorTexture", None) is not None:
+                rgb = np.asarray(visual.to_color().vertex_colors)[:, :3]
+            else:
+                rgb = np.asarray(material.main_color)[:3][None].repeat(count, axis=0)
+    except Exception:  # a visual trimesh cannot resolve falls back to grey, as documented
+        rgb = None
+    if rgb is None or len(rgb) != count:
+        return np.full((count, 3), DEFAULT_ALBEDO, np.float32)
+    return srgb_to_linear(np.asarray(rgb, np.float64) / 255.0).astype(np.float32)
+
+
+def concatenate_parts(parts, name):
+    """Join (vertices, faces, normals, albedo) tuples into one Scene, offsetting indices."""
+    offsets = np.cumsum([0] + [len(p[0]) for p in parts])
+    vertices = np.concatenate([p[0] for p in parts])
+    faces = np.concatenate([p[1] + off for p, off in zip(parts, offsets[:-1])])
+    normals = np.concatenate([p[2] for p in parts])
+    albedo = np.concatenate([p[3] for p in parts])
+    return Scene(vertices, faces, normals, albedo, name)
+
+
+def mesh_part(mesh, albedo, *, crease_degrees=None):
+    """A trimesh primitive as a (vertices, faces, normals, albedo) part.
+
+    ``crease_degrees`` splits vertices at edges sharper than that angle so boxes and cylinder
+    caps get flat normals; None keeps the mesh's shared vertices (smooth shading).
+    """
+    if crease_degrees is not None:
+        mesh = trimesh.graph.smooth_shade(mesh, angle=np.radians(crease_degrees), facet_minarea=None)
+    vertices = np.asarray(mesh.vertices, np.float64)
+    faces = np.asarray(mesh.faces, np.int64)
+    normals = vertex_normals(vertices, faces)
+    return vertices, faces, normals, np.tile(np.asarray(albedo, np.float32), (len(vertices), 1))

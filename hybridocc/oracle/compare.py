@@ -1,0 +1,709 @@
+"""Comparing a candidate image (a GPU implementation's buffer) with the reference.
+
+Contract (docs/oracle.md, "Comparing"):
+
+* :func:`compare(image_true, image_test, ...) <compare>` takes two (H, W) or (H, W, C) arrays
+  of the same shape and dtype (float32 for every float layer hybridocc writes; integer and
+  bool layers are compared as exact numbers), ``image_true`` being the reference, and returns
+  a :class:`Comparison`: pass/fail and the figures -- max and mean absolute error, RMSE and
+  relative RMSE, PSNR and SSIM (scikit-image, with the data range stated), the largest ULP
+  distance, the fraction of pixels over the threshold, and the fraction that still fails
+  after the position-tolerant test.
+* **Element test**: element i of a pixel matches when
+  ``|test_i - true_i| <= max_abs + max_rel * |true_i|`` (float64), or, if ``max_ulp`` is
+  given, when their ULP distance is at most ``max_ulp``.  A **pixel** matches when all its
+  channels do.
+* **Position tolerance** d (as dEQP's ``intThresholdPositionDeviationCompare``): a pixel p
+  passes when some pixel q of the candidate with ``|q - p| <= d`` (each axis, inside the image)
+  matches the reference at p, **and** some pixel q of the reference within d matches the
+  candidate at p.  Both directions are needed: one alone lets a spurious bright pixel in the
+  candidate, or a missing thin line, pass.  The threshold always scales with the reference
+  value.  d = 0 is the plain per-pixel test.
+* The image **passes** when the fraction of failing pixels is at most
+  ``max_failing_fraction`` and the candidate holds no NaN or Inf.
+* **ULP distance** (float16/32/64): the bit patterns are mapped to integers that are ordered
+  like the values (sign-magnitude to two's complement), so -0.0 and +0.0 are 0 apart, the
+  smallest positive and negative denormals 2 apart, and the largest finite value 1 from Inf.
+  NaN has no distance: it is counted separately.
+* **Data range** of PSNR and SSIM: by default the reference's ``max - min`` (1.0 if the
+  reference is constant); a number; or ``"pQ"``: the Q-th percentile of the reference minus
+  its minimum, for HDR images with a few very bright pixels.  The rule used is stated in
+  every summary.  SSIM uses the Wang et al. (2004) settings (Gaussian window, sigma 1.5,
+  population covariance) with ``channel_axis`` for multi-channel images; it is None for images
+  smaller than the 11 x 11 window.
+* **Non-finite candidates**: by default a NaN or Inf in the candidate raises
+  :class:`NonFiniteError` (a ParameterError) giving the counts and the first positions;
+  with ``nonfinite="fail"`` such pixels fail instead, the error figures are taken over the
+  finite elements only, PSNR and SSIM are None, and the summary leads with the count.  Bad
+  input -- shapes or dtypes that differ, non-numeric arrays, a non-finite reference --
+  raises :class:`~hybridocc.errors.ParameterError`.
+
+:func:`diff_image` draws the heat map: per pixel, the largest channel's ``|error| /
+threshold`` through a viridis ramp from 0 (dark blue) to 1 (yellow); pixels over the
+threshold that the position tolerance lets pass are orange, failing pixels red, non-finite
+ones magenta.  Per-layer default tolerances are :data:`DEFAULT_TOLERANCES`
+(:func:`default_tolerance`); docs/oracle.md explains them.
+"""
+import dataclasses
+import math
+import os
+import warnings
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import InputFileError, NonFiniteError, ParameterError
+from ..io import auto_exposure, encode_srgb8, read_exr, read_json, tonemap_srgb
+
+__all__ = ["Tolerance", "DEFAULT_TOLERANCES", "default_tolerance", "Comparison", "NonFiniteError", "compare",
+           "ulp_distance", "diff_image", "preview_image", "load_layers"]
+
+#: SSIM settings of Wang et al. 2004 (scikit-image's recommendation to match the paper)
+SSIM_OPTIONS = dict(gaussian_weights=True, sigma=1.5, use_sample_covariance=False)
+SSIM_WINDOW = 11  # the Gaussian window side scikit-image uses for sigma 1.5
+#: how many failing / non-finite positions a result lists
+MAX_POSITIONS = 10
+
+
+# --------------------------------------------------------------------------------------------
+# Tolerances
+# --------------------------------------------------------------------------------------------
+
+
+def _parse_data_range(value):
+    """(kind, number): ("auto", None), ("value", v) or ("percentile", q)."""
+    if value is None:
+        return "auto", None
+    if isinstance(value, str):
+        text = value.strip()
+        if text.startswith("p"):
+            try:
+                q = float(text[1:])
+            except ValueError:
+                q = float("nan")
+            if 0.0 < q <= 100.0:
+                return "percentile", q
+            raise ParameterError(f"data_range {value!r}: a percentile must be 'pQ' with 0 < Q <= 100")
+        try:
+            value = float(text)
+        except ValueError:
+            raise ParameterError(f"data_range must be a number > 0 or 'pQ' (a percentile), got {value!r}") from None
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) or not (
+            math.isfinite(value) and value > 0):
+        raise ParameterError(f"data_range must be a finite number > 0 or 'pQ', got {value!r}")
+    return "value", float(value)
+
+
+def _data_range(reference, spec):
+    """(range, rule text) for PSNR and SSIM."""
+    kind, number = _parse_data_range(spec)
+    lo = float(reference.min())
+    if kind == "value":
+        return number, f"{number:g} (given)"
+    if kind == "percentile":
+        value = float(np.percentile(reference, number)) - lo
+        rule = f"reference p{number:g} - min"
+    else:
+        value = float(reference.max()) - lo
+        rule = "reference max - min"
+    if not value > 0:
+        return 1.0, f"1 (the reference is constant; {rule} = 0)"
+    return value, f"{value:.6g} = {rule}"
+
+
+@dataclass(frozen=True)
+class Tolerance:
+    """When a candidate matches the reference (see the module docstring).
+
+    Attributes
+    ----------
+    max_abs : float >= 0
+        Absolute part of the per-element threshold.
+    max_rel : float >= 0
+        Relative part: the threshold is ``max_abs + max_rel * |reference|``.
+    max_ulp : int >= 0 or None
+        If given, an element also matches when its ULP distance is at most this.
+    position_tolerance : int >= 0
+        d: a pixel may match a pixel up to d rows and columns away, in both directions.
+    max_failing_fraction : float in [0, 1]
+        The image passes when at most this fraction of its pixels fail.
+    data_range : None, float > 0 or str "pQ"
+        Data range for PSNR and SSIM; None = reference max - min.
+    """
+
+    max_abs: float = 0.0
+    max_rel: float = 0.0
+    max_ulp: int | None = None
+    position_tolerance: int = 0
+    max_failing_fraction: float = 0.0
+    data_range: float | str | None = None
+
+    def __post_init__(self):
+        for name in ("max_abs", "max_rel"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) or not (
+                    math.isfinite(value) and value >= 0):
+                raise ParameterError(f"{name} must be a finite number >= 0, got {value!r}")
+            object.__setattr__(self, name, float(value))
+        for name, optional in (("max_ulp", True), ("position_tolerance", False)):
+            value = getattr(self, name)
+            if optional and value is None:
+                continue
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
+                raise ParameterError(f"{name} must be an integer >= 0, got {value!r}")
+            object.__setattr__(self, name, int(value))
+        value = self.max_failing_fraction
+        if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) or not (
+                0.0 <= value <= 1.0):
+            raise ParameterError(f"max_failing_fraction must be a number in [0, 1], got {value!r}")
+        object.__setattr__(self, "max_failing_fraction", float(value))
+        _parse_data_range(self.data_range)
+
+    def replace(self, **changes):
+        """A copy with some fields changed (None values are ignored)."""
+        return dataclasses.replace(self, **{k: v for k, v in changes.items() if v is not None})
+
+    def describe(self):
+        """One line: the threshold, ULP, position tolerance and allowed fraction."""
+        text = f"|error| <= {self.max_abs:g}"
+        if self.max_rel:
+            text += f" + {self.max_rel:g} |reference|"
+        if self.max_ulp is not None:
+            text += f" or <= {self.max_ulp} ULP"
+        text += f", position tolerance {self.position_tolerance}"
+        text += f", at most {_percent(self.max_failing_fraction)} of pixels failing"
+        return text
+
+
+#: Per-layer default tolerances for a GPU implementation fed with the exported inputs
+#: (docs/oracle.md, "Default tolerances", says where each number comes from).
+DEFAULT_TOLERANCES = {
+    "depth": Tolerance(max_abs=1e-5, position_tolerance=1, max_failing_fraction=0.001),
+    "triangle_id": Tolerance(position_tolerance=1, max_failing_fraction=0.001),
+    "normal": Tolerance(max_abs=1e-3, position_tolerance=1, max_failing_fraction=0.001),
+    "albedo": Tolerance(max_abs=1e-3, position_tolerance=1, max_failing_fraction=0.001),
+    "position": Tolerance(max_abs=1e-5, max_rel=1e-4, position_tolerance=1, max_failing_fraction=0.001),
+    "visibility": Tolerance(max_abs=0.02, position_tolerance=1, max_failing_fraction=0.001),
+    "global": Tolerance(max_abs=1e-4, max_rel=0.01, position_tolerance=1, max_failing_fraction=0.001),
+    "ao_raw": Tolerance(max_abs=2.0 / 16, max_failing_fraction=0.001),
+    "ao": Tolerance(max_abs=0.02, max_failing_fraction=0.001),
+    "final": Tolerance(max_abs=1e-4, max_rel=0.02, position_tolerance=1, max_failing_fraction=0.001),
+}
+
+
+def default_tolerance(layer=None, *, ssao_samples=None):
+    """The default :class:`Tolerance` of a layer.
+
+    Parameters
+    ----------
+    layer : str or None
+        A name of :data:`hybridocc.pipeline.LAYERS`; None or an unknown name gives the exact
+        test (``Tolerance()``: equal values, -0.0 == +0.0).
+    ssao_samples : int, optional, keyword-only
+        K of the reference: the ``ao_raw`` threshold is one flipped sample, 2 / K (default K = 16).
+    """
+    tolerance = DEFAULT_TOLERANCES.get(layer, Tolerance())
+    if layer == "ao_raw" and ssao_samples is not None:
+        if isinstance(ssao_samples, bool) or not isinstance(ssao_samples, (int, np.integer)) or ssao_samples < 1:
+            raise ParameterError(f"ssao_samples must be a positive integer, got {ssao_samples!r}")
+        tolerance = tolerance.replace(max_abs=2.0 / int(ssao_samples))
+    return tolerance
+
+
+# --------------------------------------------------------------------------------------------
+# ULP distance
+# --------------------------------------------------------------------------------------------
+
+_SIGNED = {2: np.int16, 4: np.int32, 8: np.int64}
+
+
+def _ordered_keys(values):
+    """int64 keys of float values, ordered like the values, -0.0 and +0.0 both 0.
+
+    The bit pattern read as a signed integer is sign-magnitude; the key is its two's
+    complement value, so consecutive floats get consecutive keys across zero.
+    """
+    values = np.ascontiguousarray(values)
+    bits = values.view(_SIGNED[values.dtype.itemsize]).astype(np.int64)
+    magnitude = bits & np.int64(2 ** (8 * values.dtype.itemsize - 1) - 1)
+    return np.where(bits < 0, -magnitude, magnitude)
+
+
+def _key_distance(ka, kb):
+    """|ka - kb| of int64 keys without overflow, as int64 (saturated at 2**63 - 1)."""
+    ua, ub = ka.astype(np.uint64), kb.astype(np.uint64)  # two's complement wrap: differences stay exact
+    distance = np.where(ka >= kb, ua - ub, ub - ua)
+    return np.minimum(distance, np.uint64(2**63 - 1)).astype(np.int64)
+
+
+def ulp_distance(image_true, image_test):
+    """Elementwise ULP distance of two float arrays of the same dtype (float16, 32 or 64).
+
+    Returns
+    -------
+    numpy.ndarray of int64, same shape
+        -0.0 and +0.0 are 0 apart, Inf is 1 above the largest finite value; float64
+        distances saturate at 2**63 - 1.  Elements where either value is NaN get -1.
+    """
+    a, b = np.asarray(image_true), np.asarray(image_test)
+    if a.dtype != b.dtype or a.dtype.kind != "f" or a.dtype.itemsize not in _SIGNED:
+        raise ParameterError(f"ulp_distance needs two float16/32/64 arrays of one dtype, got {a.dtype} and {b.dtype}")
+    if a.shape != b.shape:
+        raise ParameterError(f"ulp_distance: shapes {a.shape} and {b.shape} differ")
+    distance = _key_distance(_ordered_keys(a), _ordered_keys(b))
+    return np.where(np.isnan(a) | np.isnan(b), -1, distance)
+
+
+# --------------------------------------------------------------------------------------------
+# The comparison
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class Comparison:
+    """The result of :func:`compare`; true when the candidate passed.
+
+    Figures (floats are over the finite elements of the candidate, all channels):
+    ``max_abs_error``, ``mean_abs_error``, ``rmse``, ``relative_rmse`` (RMSE / RMS of the
+    reference; 0 or inf when that is 0), ``psnr`` (dB, inf when equal), ``ssim`` (None when
+    the image is smaller than the window or the candidate is non-finite), ``data_range``
+    and ``data_range_rule``, ``max_ulp`` (float layers; None otherwise), ``over_threshold``
+    pixels (the plain per-pixel test) and ``failing`` pixels (after the position tolerance),
+    each also as a fraction of ``pixels``; ``worst`` = (row, col) of the largest absolute
+    error, ``worst_values`` = (reference, candidate) channel values there;
+    ``failing_positions`` = the first (row, col) that fail, in row-major order;
+    ``nonfinite`` = {"nan", "inf", "pixels", "positions"}.
+
+    Arrays (H, W): ``failing_mask``, ``over_threshold_mask``, ``nonfinite_mask`` (bool),
+    ``error_ratio`` (float64,
+    largest channel's |error| / threshold; inf for non-finite pixels).
+    """
+
+    passed: bool
+    layer: str | None
+    shape: tuple
+    dtype: str
+    tolerance: Tolerance
+    pixels: int
+    failing: int
+    over_threshold: int
+    max_abs_error: float
+    mean_abs_error: float
+    rmse: float
+    relative_rmse: float
+    psnr: float | None
+    ssim: float | None
+    data_range: float
+    data_range_rule: str
+    max_ulp: int | None
+    worst: tuple | None
+    worst_values: tuple | None
+    failing_positions: list
+    nonfinite: dict
+    failing_mask: np.ndarray = field(repr=False)
+    over_threshold_mask: np.ndarray = field(repr=False)
+    nonfinite_mask: np.ndarray = field(repr=False)
+    error_ratio: np.ndarray = field(repr=False)
+
+    def __bool__(self):
+        return bool(self.passed)
+
+    @property
+    def failing_fraction(self):
+        return self.failing / self.pixels
+
+    @property
+    def over_threshold_fraction(self):
+        return self.over_threshold / self.pixels
+
+    def summary(self):
+        """The figures as a few lines of text (what ``hybridocc compare`` prints)."""
+        name = f"layer {self.layer!r}" if self.layer else "image"
+        verdict = "PASS" if self.passed else "FAIL"
+        lines = [f"{verdict}: {name} {self.shape} {self.dtype}: {self.failing} of {self.pixels} pixels fail "
+                 f"({_percent(self.failing_fraction)}; test: {self.tolerance.describe()})"]
+        nf = self.nonfinite
+        if nf["pixels"]:
+            lines.append(f"  candidate holds {nf['nan']} NaN and {nf['inf']} Inf values in {nf['pixels']} pixels, "
+                         f"first at {_positions(nf['positions'])}; figures below are over the finite values")
+        lines.append(f"  max abs error {self.max_abs_error:.6g}" + (
+            f" at (row {self.worst[0]}, col {self.worst[1]}): reference {_values(self.worst_values[0])}, "
+            f"candidate {_values(self.worst_values[1])}" if self.worst is not None and self.max_abs_error > 0
+            else ""))
+        lines.append(f"  mean abs error {self.mean_abs_error:.6g}, RMSE {self.rmse:.6g}, "
+                     f"relative RMSE {self.relative_rmse:.6g}")
+        psnr = "n/a" if self.psnr is None else ("inf" if math.isinf(self.psnr) else f"{self.psnr:.2f} dB")
+        ssim = "n/a" if self.ssim is None else f"{self.ssim:.6f}"
+        lines.append(f"  PSNR {psnr}, SSIM {ssim} (data range {self.data_range_rule})")
+        ulp = "n/a" if self.max_ulp is None else str(self.max_ulp)
+        lines.append(f"  max ULP distance {ulp}; over threshold {self.over_threshold} pixels "
+                     f"({_percent(self.over_threshold_fraction)}) before the position tolerance, "
+                     f"{self.failing} after")
+        if self.failing_positions:
+            more = " ..." if self.failing > len(self.failing_positions) else ""
+            lines.append(f"  failing pixels: {_positions(self.failing_positions)}{more}")
+        return "\n".join(lines)
+
+    def __str__(self):
+        return self.summary()
+
+    def to_dict(self):
+        """The figures as a JSON-ready dict (inf becomes the string "inf")."""
+        def clean(value):
+            if isinstance(value, float) and not math.isfinite(value):
+                return str(value)
+            return value
+
+        out = {
+            "passed": bool(self.passed), "layer": self.layer, "shape": list(self.shape), "dtype": self.dtype,
+            "tolerance": dataclasses.asdict(self.tolerance), "pixels": self.pixels, "failing": self.failing,
+            "failing_fraction": self.failing_fraction, "over_threshold": self.over_threshold,
+            "over_threshold_fraction": self.over_threshold_fraction, "data_range_rule": self.data_range_rule,
+            "max_ulp": self.max_ulp, "worst": None if self.worst is None else list(self.worst),
+            "failing_positions": [list(p) for p in self.failing_positions],
+            "nonfinite": {**self.nonfinite, "positions": [list(p) for p in self.nonfinite["positions"]]},
+        }
+        for name in ("max_abs_error", "mean_abs_error", "rmse", "relative_rmse", "psnr", "ssim", "data_range"):
+            value = getattr(self, name)
+            out[name] = None if value is None else clean(float(value))
+        return out
+
+    def diff_image(self):
+        """The heat map, (H, W, 3) uint8 (see :func:`diff_image`)."""
+        return diff_image(self)
+
+
+def _percent(fraction):
+    return f"{100.0 * fraction:.3g}%"
+
+
+def _positions(positions):
+    return ", ".join(f"({r}, {c})" for r, c in positions)
+
+
+def _values(values):
+    if len(values) == 1:
+        return f"{values[0]:.7g}"
+    return "(" + ", ".join(f"{v:.7g}" for v in values) + ")"
+
+
+def _check_pair(image_true, image_test):
+    arrays = []
+    for what, image in (("reference", image_true), ("candidate", image_test)):
+        if not isinstance(image, np.ndarray):
+            try:
+                image = np.asarray(image)
+            except Exception as exc:  # noqa: BLE001 - anything numpy cannot convert
+                raise ParameterError(f"{what} is not an array ({exc})") from None
+        if image.dtype.kind not in "biuf":
+            raise ParameterError(f"{what} must be a real numeric array, got dtype {image.dtype}")
+        if image.ndim not in (2, 3) or image.shape[0] < 1 or image.shape[1] < 1 or (
+                image.ndim == 3 and image.shape[2] < 1):
+            raise ParameterError(f"{what} must be a non-empty (H, W) or (H, W, C) array, got shape {image.shape}")
+        arrays.append(image)
+    a, b = arrays
+    if a.shape != b.shape:
+        raise ParameterError(f"shapes differ: reference {a.shape}, candidate {b.shape}")
+    if a.dtype != b.dtype:
+        raise ParameterError(f"dtypes differ: reference {a.dtype}, candidate {b.dtype} "
+                             f"(convert explicitly, e.g. .astype(np.{a.dtype.name}))")
+    if a.dtype.kind == "f" and not np.isfinite(a).all():
+        bad = ~np.isfinite(a)
+        first = [tuple(int(v) for v in p[:2]) for p in np.argwhere(bad)[:MAX_POSITIONS]]
+        raise ParameterError(f"the reference holds {int(bad.sum())} NaN or Inf values (first at {_positions(first)})")
+    return a, b
+
+
+def _nonfinite_report(b3):
+    """Counts and first pixel positions of NaN / Inf in the (H, W, C) candidate."""
+    if b3.dtype.kind != "f":
+        return {"nan": 0, "inf": 0, "pixels": 0, "positions": []}, np.zeros(b3.shape[:2], bool)
+    nan, inf = np.isnan(b3), np.isinf(b3)
+    pixel = (nan | inf).any(axis=2)
+    positions = [(int(r), int(c)) for r, c in np.argwhere(pixel)[:MAX_POSITIONS]]
+    return {"nan": int(nan.sum()), "inf": int(inf.sum()), "pixels": int(pixel.sum()), "positions": positions}, pixel
+
+
+def _window_pairs(shape, d):
+    """For each offset (dy, dx) with |dy|, |dx| <= d: (dst slices, src slices) with src = dst + offset."""
+    h, w = shape
+    for dy in range(-d, d + 1):
+        for dx in range(-d, d + 1):
+            rows = slice(max(0, -dy), min(h, h - dy))
+            cols = slice(max(0, -dx), min(w, w - dx))
+            shifted_rows = slice(rows.start + dy, rows.stop + dy)
+            shifted_cols = slice(cols.start + dx, cols.stop + dx)
+            if rows.start < rows.stop and cols.start < cols.stop:
+                yield (rows, cols), (shifted_rows, shifted_cols)
+
+
+def compare(image_true, image_test, *, layer=None, tolerance=None, max_abs=None, max_rel=None, max_ulp=None,
+            position_tolerance=None, max_failing_fraction=None, data_range=None, ssao_samples=None,
+            nonfinite="error"):
+    """Compare a candidate image with the reference.
+
+    Parameters
+    ----------
+    image_true : numpy.ndarray, (H, W) or (H, W, C)
+        The reference (hybridocc's buffer), finite.
+    image_test : numpy.ndarray, same shape and dtype
+        The candidate (e.g. a GPU implementation's buffer).
+    layer : str, optional, keyword-only
+        Name of the layer (:data:`hybridocc.pipeline.LAYERS`); picks the default tolerance
+        (:func:`default_tolerance`) and labels the result.
+    tolerance : Tolerance, optional
+        Replaces the layer's default; the following keywords then override single fields.
+    max_abs, max_rel, max_ulp, position_tolerance, max_failing_fraction, data_range
+        See :class:`Tolerance`.
+    ssao_samples : int, optional
+        K of the reference, for the default ``ao_raw`` threshold 2 / K.
+    nonfinite : {"error", "fail"}
+        What a NaN or Inf in the candidate does: raise :class:`NonFiniteError` (default), or
+        fail those pixels.
+
+    Returns
+    -------
+    Comparison
+
+    Raises
+    ------
+    ParameterError
+        Different shapes or dtypes, non-numeric or empty arrays, a non-finite reference, bad
+        tolerance values; NonFiniteError (a ParameterError) for a non-finite candidate when
+        ``nonfinite="error"``.
+    """
+    if nonfinite not in ("error", "fail"):
+        raise ParameterError(f"nonfinite must be 'error' or 'fail', got {nonfinite!r}")
+    if tolerance is not None and not isinstance(tolerance, Tolerance):
+        raise ParameterError(f"tolerance must be a hybridocc.compare.Tolerance, got {type(tolerance).__name__}")
+    base = tolerance if tolerance is not None else default_tolerance(layer, ssao_samples=ssao_samples)
+    tol = base.replace(max_abs=max_abs, max_rel=max_rel, max_ulp=max_ulp, position_tolerance=position_tolerance,
+                       max_failing_fraction=max_failing_fraction, data_range=data_range)
+    a, b = _check_pair(image_true, image_test)
+    shape = a.shape
+    a3 = a.reshape(shape[0], shape[1], -1)
+    b3 = b.reshape(shape[0], shape[1], -1)
+    nf, nonfinite_pixel = _nonfinite_report(b3)
+    label = f"layer {layer!r}" if layer else "the candidate"
+    if nf["pixels"] and nonfinite == "error":
+        raise NonFiniteError(f"{label} holds {nf['nan']} NaN and {nf['inf']} Inf values in {nf['pixels']} of "
+                             f"{shape[0] * shape[1]} pixels, first at (row, col) {_positions(nf['positions'])}",
+                             counts={k: nf[k] for k in ("nan", "inf", "pixels")}, positions=nf["positions"])
+
+    fa = a3.astype(np.float64)
+    fb = b3.astype(np.float64)
+    finite = np.isfinite(fb)
+    with np.errstate(invalid="ignore", over="ignore"):
+        err = np.where(finite, np.abs(fb - fa), np.inf)
+    threshold = tol.max_abs + tol.max_rel * np.abs(fa)
+    use_ulp = tol.max_ulp is not None and a.dtype.kind == "f"
+    keys = (_ordered_keys(a3), _ordered_keys(b3)) if a.dtype.kind == "f" else None
+
+    def element_ok(ref, cand, thr, key_ref=None, key_cand=None):
+        with np.errstate(invalid="ignore"):
+            ok = np.abs(cand - ref) <= thr  # NaN and Inf candidates compare False
+        if use_ulp:
+            ok |= (_key_distance(key_ref, key_cand) <= tol.max_ulp) & np.isfinite(cand)
+        return ok.all(axis=2)
+
+    pixel_ok = element_ok(fa, fb, threshold, *(keys or ()))
+    forward = pixel_ok.copy()  # reference pixel p matched by a candidate pixel near p
+    backward = pixel_ok.copy()  # candidate pixel p matched by a reference pixel near p
+    d = tol.position_tolerance
+    if d > 0:
+        ka, kb = keys if keys is not None else (None, None)
+        for (rows, cols), (srows, scols) in _window_pairs(shape[:2], d):
+            if rows == srows and cols == scols:
+                continue
+            forward[rows, cols] |= element_ok(fa[rows, cols], fb[srows, scols], threshold[rows, cols],
+                                              None if ka is None else ka[rows, cols],
+                                              None if kb is None else kb[srows, scols])
+            backward[rows, cols] |= element_ok(fa[srows, scols], fb[rows, cols], threshold[srows, scols],
+                                               None if ka is None else ka[srows, scols],
+                                               None if kb is None else kb[rows, cols])
+    failing_mask = ~(forward & backward)
+    over_mask = ~pixel_ok
+    pixels = shape[0] * shape[1]
+    failing = int(failing_mask.sum())
+    passed = failing <= tol.max_failing_fraction * pixels and nf["pixels"] == 0
+
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = np.where(err == 0, 0.0, err / threshold)
+    ratio = np.where(finite, ratio, np.inf).max(axis=2)
+
+    finite_err = err[finite]
+    if finite_err.size:
+        max_abs_error = float(finite_err.max())
+        mean_abs_error = float(finite_err.mean())
+        rmse = float(np.sqrt(np.mean(finite_err * finite_err)))
+        rms_ref = float(np.sqrt(np.mean(fa[finite] * fa[finite])))
+    else:
+        max_abs_error = mean_abs_error = rmse = float("nan")
+        rms_ref = 0.0
+    relative_rmse = rmse / rms_ref if rms_ref > 0 else (0.0 if rmse == 0 else float("inf"))
+    worst = worst_values = None
+    pixel_err = np.where(finite, err, -1.0).max(axis=2)
+    if (pixel_err >= 0).any():
+        r, c = divmod(int(np.argmax(pixel_err)), shape[1])
+        worst = (r, c)
+        worst_values = (tuple(float(v) for v in fa[r, c]), tuple(float(v) for v in fb[r, c]))
+
+    data_range_value, data_range_rule = _data_range(fa, tol.data_range)
+    psnr = ssim = None
+    if nf["pixels"] == 0:
+        psnr, ssim = _psnr_ssim(fa.reshape(shape), fb.reshape(shape), data_range_value)
+    max_ulp_value = None
+    if keys is not None:
+        distances = _key_distance(keys[0], keys[1])[finite]
+        max_ulp_value = int(distances.max()) if distances.size else None
+    positions = [(int(r), int(c)) for r, c in np.argwhere(failing_mask)[:MAX_POSITIONS]]
+    return Comparison(
+        passed=bool(passed), layer=layer, shape=tuple(int(n) for n in shape), dtype=a.dtype.name, tolerance=tol,
+        pixels=pixels, failing=failing, over_threshold=int(over_mask.sum()), max_abs_error=max_abs_error,
+        mean_abs_error=mean_abs_error, rmse=rmse, relative_rmse=relative_rmse, psnr=psnr, ssim=ssim,
+        data_range=data_range_value, data_range_rule=data_range_rule, max_ulp=max_ulp_value, worst=worst,
+        worst_values=worst_values, failing_positions=positions, nonfinite=nf, failing_mask=failing_mask,
+        over_threshold_mask=over_mask, nonfinite_mask=nonfinite_pixel, error_ratio=ratio)
+
+
+def _psnr_ssim(fa, fb, data_range):
+    """scikit-image's PSNR and SSIM (Wang et al. settings) of float64 images."""
+    from skimage.metrics import peak_signal_noise_ratio, structural_similarity
+
+    with np.errstate(divide="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        psnr = float(peak_signal_noise_ratio(fa, fb, data_range=data_range))
+    ssim = None
+    if min(fa.shape[0], fa.shape[1]) >= SSIM_WINDOW:
+        channel_axis = -1 if fa.ndim == 3 else None
+        ssim = float(structural_similarity(fa, fb, data_range=data_range, channel_axis=channel_axis, **SSIM_OPTIONS))
+    return psnr, ssim
+
+
+# --------------------------------------------------------------------------------------------
+# Images: heat map and previews
+# --------------------------------------------------------------------------------------------
+
+#: viridis at 0, 1/8, ..., 1 (sRGB, 8 bits), linearly interpolated in between
+VIRIDIS = np.array([[68, 1, 84], [71, 44, 122], [59, 82, 139], [44, 113, 142], [33, 145, 140],
+                    [39, 173, 129], [92, 200, 99], [170, 220, 50], [253, 231, 37]], np.float64)
+TOLERATED_COLOUR = (255, 160, 0)  # over the threshold, passed by the position tolerance
+FAILING_COLOUR = (255, 0, 0)
+NONFINITE_COLOUR = (255, 0, 255)
+
+
+def _ramp(x):
+    """viridis of x in [0, 1] (float64 array), uint8 (..., 3)."""
+    t = np.clip(x, 0.0, 1.0) * (len(VIRIDIS) - 1)
+    i = np.minimum(np.floor(t).astype(np.int64), len(VIRIDIS) - 2)
+    f = (t - i)[..., None]
+    return np.floor(VIRIDIS[i] * (1.0 - f) + VIRIDIS[i + 1] * f + 0.5).astype(np.uint8)
+
+
+def diff_image(comparison):
+    """Heat map of a :class:`Comparison`: (H, W, 3) uint8 sRGB.
+
+    Per pixel the largest channel's ``|error| / threshold`` through viridis from 0 (dark blue,
+    equal) to 1 (yellow, at the threshold); orange: over the threshold but passed by the
+    position tolerance; red: failing; magenta: NaN or Inf in the candidate.
+    """
+    if not isinstance(comparison, Comparison):
+        raise ParameterError(f"diff_image needs a Comparison, got {type(comparison).__name__}")
+    ratio = comparison.error_ratio
+    image = _ramp(np.where(np.isfinite(ratio), ratio, 1.0))
+    image[comparison.over_threshold_mask & ~comparison.failing_mask] = TOLERATED_COLOUR
+    image[comparison.failing_mask] = FAILING_COLOUR
+    image[comparison.nonfinite_mask] = NONFINITE_COLOUR
+    return image
+
+
+_UNIT_LAYERS = ("ao", "ao_raw", "visibility")
+_COLOUR_LAYERS = ("albedo",)
+_HDR_LAYERS = ("final", "global")
+
+
+def preview_image(image, *, reference=None, layer=None):
+    """An 8-bit sRGB preview (H, W, 3) uint8 of a layer, scaled like its reference.
+
+    ``final``/``global`` (and unknown 3-channel float layers): :func:`hybridocc.io.tonemap_srgb`
+    with the reference's auto exposure, so result and reference previews are comparable;
+    ``albedo``: sRGB-encoded; ``normal``: ``(n + 1) / 2``; ``ao``, ``ao_raw``, ``visibility``:
+    the value as grey; anything else (depth, position, ids): the reference's [min, max]
+    mapped to [0, 1] per channel.  NaN and Inf are drawn magenta.
+    """
+    x = np.asarray(image)
+    if x.ndim not in (2, 3):
+        raise ParameterError(f"preview_image needs an (H, W) or (H, W, C) array, got shape {x.shape}")
+    ref = np.asarray(reference if reference is not None else image)
+    x3 = x.reshape(x.shape[0], x.shape[1], -1).astype(np.float64)
+    r3 = ref.reshape(ref.shape[0], ref.shape[1], -1).astype(np.float64)
+    bad = ~np.isfinite(x3).all(axis=2)
+    x3 = np.where(np.isfinite(x3), x3, 0.0)
+    r3 = np.where(np.isfinite(r3), r3, 0.0)
+    channels = x3.shape[2]
+    if channels == 3 and (layer in _HDR_LAYERS or (layer not in _COLOUR_LAYERS + ("normal", "position")
+                                                    and x.dtype.kind == "f")):
+        out = tonemap_srgb(x3, exposure=auto_exposure(r3))
+    elif channels == 3 and layer in _COLOUR_LAYERS:
+        out = encode_srgb8(x3)
+    elif channels == 3 and layer == "normal":
+        out = np.floor(np.clip((x3 + 1.0) * 0.5, 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
+    else:
+        if layer in _UNIT_LAYERS:
+            y = x3
+        else:
+            lo, hi = r3.min(axis=(0, 1)), r3.max(axis=(0, 1))
+            y = (x3 - lo) / np.where(hi > lo, hi - lo, 1.0)
+        y = np.floor(np.clip(y, 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
+        if channels == 1:
+            out = np.repeat(y, 3, axis=2)
+        elif channels == 2:
+            out = np.concatenate([y, np.zeros(y.shape[:2] + (1,), np.uint8)], axis=2)
+        else:
+            out = y[..., :3]
+    out = np.ascontiguousarray(out)
+    out[bad] = NONFINITE_COLOUR
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# Command line: hybridocc compare REF CANDIDATE
+# --------------------------------------------------------------------------------------------
+
+
+def load_layers(path):
+    """Layers of a render output or export directory, an EXR file or a .npy file.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        A directory holding ``buffers.exr`` (``hybridocc render`` / ``hybridocc export``
+        output), an ``.exr`` file (:func:`hybridocc.io.read_exr`), or a ``.npy`` file (one
+        array, usable as any single layer).
+
+    Returns
+    -------
+    layers : dict of str to numpy.ndarray
+        For a .npy file the single key is None.
+    settings : dict or None
+        The ``settings`` of the directory's ``manifest.json``, if there is one.
+    """
+    path = os.fspath(path)
+    settings = None
+    if os.path.isdir(path):
+        exr = os.path.join(path, "buffers.exr")
+        if not os.path.isfile(exr):
+            raise InputFileError(f"{path}: not a render output directory (no buffers.exr)")
+        manifest = os.path.join(path, "manifest.json")
+        if os.path.isfile(manifest):
+            settings = read_json(manifest).get("settings")
+        return read_exr(exr), settings
+    if not os.path.exists(path):
+        raise InputFileError(f"{path}: no such file or directory")
+    if path.lower().endswith(".npy"):
+        try:
+            array = np.load(path, allow_pickle=False)
+        except (OSError, ValueError) as exc:
+            raise InputFileError(f"{path}: cannot read as .npy ({exc})") from None
+        return {None: array}, None
+    return read_exr(path), None

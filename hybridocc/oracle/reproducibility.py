@@ -1,0 +1,152 @@
+"""Bit-reproducibility: the digests of everything that defines a render, and verification.
+
+:func:`render_digests` names and hashes (SHA-256 of the raw little-endian C-order bytes,
+:func:`hybridocc.io.buffer_digest`) every buffer a render defines:
+
+* each layer of ``buffers.exr`` (:data:`hybridocc.pipeline.LAYERS`) and the tone-mapped preview
+  array (the uint8 pixels, not the PNG file, whose bytes depend on the zlib build);
+* the light list (``lights.directions``, ``lights.irradiance``, float64);
+* the static tables: ``noise_texture``, ``noise_shifts``, ``ssao_kernel``, ``dither_rotations``;
+* ``shadow_maps``: one SHA-256 over all N maps' bytes in light order (rendered again, in
+  batches, so it costs one more shadow pass).
+
+:func:`verify_manifest` re-renders from a ``manifest.json`` written by
+:func:`hybridocc.output.write_render` and reports, buffer by buffer, whether the bits match.
+The guarantee and what can break it: docs/reproducibility.md.
+"""
+import hashlib
+import json
+from dataclasses import dataclass, fields
+from pathlib import Path
+
+import numpy as np
+
+from ..animation.render import frame_from_inputs
+from ..errors import InputFileError
+from ..io import buffer_digest, read_json, tonemap_srgb
+from ..model.camera import Camera
+from ..pipeline import LAYERS, OUTPUT_FORMAT_VERSION, RenderSettings, render
+from ..stages.shading import noise_shifts, noise_texture
+from ..stages.shadow import default_batch_size, fit_light_frames, iter_shadow_batches
+from ..stages.ssao import dither_rotations, ssao_kernel
+
+
+def static_tables(settings, n_lights):
+    """The tables a render uses that depend only on the settings: name -> array."""
+    return {
+        "noise_texture": noise_texture(size=settings.noise_size, seed=settings.seed),
+        "noise_shifts": noise_shifts(n_lights, size=settings.noise_size, seed=settings.seed),
+        "ssao_kernel": ssao_kernel(settings.ssao_samples, seed=settings.seed),
+        "dither_rotations": dither_rotations(tile=settings.ssao_tile, seed=settings.seed),
+    }
+
+
+def shadow_maps_digest(scene, lights, settings, *, batch_size=None):
+    """SHA-256 over every shadow map of a render, maps in light order (batch size changes nothing)."""
+    frames = fit_light_frames(lights.directions, scene.bounds, settings.shadow_resolution)
+    batch_size = batch_size or default_batch_size(frames.resolution, len(frames))
+    h = hashlib.sha256()
+    for _, maps in iter_shadow_batches(scene, frames, batch_size, fill_rule=settings.fill_rule):
+        h.update(np.ascontiguousarray(maps).astype("<f4").tobytes())
+    return h.hexdigest()
+
+
+def render_digests(result, *, shadow_maps=True):
+    """Digests (name -> SHA-256 hex) of every buffer that defines ``result`` (module docstring)."""
+    digests = {name: buffer_digest(result.buffers[name]) for name in LAYERS}
+    digests["preview"] = buffer_digest(tonemap_srgb(result.buffers["final"]))
+    digests["lights.directions"] = buffer_digest(np.ascontiguousarray(result.lights.directions))
+    digests["lights.irradiance"] = buffer_digest(np.ascontiguousarray(result.lights.irradiance))
+    for name, table in static_tables(result.settings, len(result.lights)).items():
+        digests[name] = buffer_digest(table)
+    if shadow_maps:
+        digests["shadow_maps"] = shadow_maps_digest(result.scene, result.lights, result.settings)
+    return digests
+
+
+def camera_from_manifest(entry):
+    """The :class:`Camera` recorded in a manifest's ``camera`` entry (floats round-trip exactly)."""
+    return Camera(tuple(entry["eye"]), tuple(entry["target"]), tuple(entry["up"]), entry["fov_y"], entry["near"],
+                  entry["far"], entry["width"], entry["height"])
+
+
+def settings_from_manifest(entry):
+    """The :class:`RenderSettings` recorded in a manifest (unknown keys are an error)."""
+    known = {f.name for f in fields(RenderSettings)}
+    unknown = sorted(set(entry) - known)
+    if unknown:
+        raise InputFileError(f"manifest settings hold unknown parameters {unknown}; written by another version?")
+    return RenderSettings(**entry)
+
+
+@dataclass(frozen=True)
+class VerifyReport:
+    """Result of :func:`verify_manifest`: ``rows`` of (buffer, recorded sha256, new sha256),
+    and notes (e.g. a changed input file or output-format version)."""
+
+    rows: tuple
+    notes: tuple = ()
+
+    @property
+    def ok(self):
+        return all(recorded == new for _, recorded, new in self.rows)
+
+    def format(self):
+        lines = [f"{'buffer':<12} {'result':<9} recorded sha256 (first 16)"]
+        for name, recorded, new in self.rows:
+            status = "match" if recorded == new else "MISMATCH"
+            lines.append(f"{name:<12} {status:<9} {recorded[:16]}" + ("" if recorded == new else f" -> {new[:16]}"))
+        lines += [f"note: {note}" for note in self.notes]
+        matched = sum(recorded == new for _, recorded, new in self.rows)
+        lines.append(f"{matched} of {len(self.rows)} buffers match bit for bit")
+        return "\n".join(lines)
+
+
+def verify_manifest(path, *, progress=None):
+    """Re-render the configuration recorded in ``manifest.json`` and compare every buffer's bits.
+
+    The scene and probe are taken from their recorded sources (built-in names or file paths,
+    relative paths resolved against the current directory); the camera and settings are the
+    recorded ones.  A render made from in-memory arrays or an explicit light list cannot be
+    re-rendered and raises :class:`~hybridocc.errors.InputFileError`.
+
+    Returns
+    -------
+    VerifyReport
+    """
+    manifest_path = Path(path)
+    manifest = read_json(manifest_path)
+    if not isinstance(manifest, dict) or manifest.get("format") != "hybridocc-render":
+        raise InputFileError(f"{manifest_path}: not a hybridocc render manifest")
+    inputs = manifest["inputs"]
+    scene_source = inputs["scene"]["source"]
+    probe_source = inputs.get("probe", {}).get("source")
+    if scene_source == "array" and "animation" in inputs:  # a frame of `hybridocc animate`
+
+        scene = frame_from_inputs(inputs)
+    else:
+        scene = scene_source.removeprefix("builtin:")
+    for what, source in (("scene", "" if "animation" in inputs else scene_source), ("probe", probe_source)):
+        if source in ("array", "explicit light list"):
+            raise InputFileError(f"{manifest_path}: the {what} was given in memory ({source}); it cannot be re-rendered")
+    notes = []
+    if manifest.get("output_format_version") != OUTPUT_FORMAT_VERSION:
+        notes.append(f"manifest has output format {manifest.get('output_format_version')}, "
+                     f"this hybridocc writes {OUTPUT_FORMAT_VERSION}: differences are expected (CHANGELOG.md)")
+    probe = None if probe_source == "builtin:default" else probe_source
+    result = render(scene, probe, settings=settings_from_manifest(manifest["settings"]),
+                    camera=camera_from_manifest(manifest["camera"]), probe_layout=inputs["probe"].get("layout", "auto"),
+                    progress=progress)
+    for what in ("scene", "probe"):
+        for key in ("file_sha256", "geometry_sha256", "radiance_sha256"):
+            old, new = inputs[what].get(key), result.inputs[what].get(key)
+            if old is not None and old != new:
+                notes.append(f"the {what}'s {key.replace('_sha256', '')} differs from the one recorded")
+    rows = tuple((name, manifest["buffers"][name]["sha256"], buffer_digest(result.buffers[name]))
+                 for name in LAYERS if name in manifest["buffers"])
+    return VerifyReport(rows, tuple(notes))
+
+
+def digests_json(digests):
+    """Canonical JSON text of a digest table (sorted keys, trailing newline)."""
+    return json.dumps(digests, indent=2, sort_keys=True) + "\n"

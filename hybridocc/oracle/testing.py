@@ -1,0 +1,343 @@
+"""Test helpers for projects that check their implementation against hybridocc.
+
+Contract (docs/oracle.md, "Testing"):
+
+* :func:`assert_matches_reference(candidate, reference, *, layer, ...) <assert_matches_reference>`
+  compares with :func:`hybridocc.compare.compare` (the layer's default tolerance unless
+  overridden; NaN or Inf in the candidate fail, they do not raise) and returns the
+  :class:`~hybridocc.compare.Comparison` when it passes.  When it fails it writes
+  ``<name>.result.png``, ``<name>.reference.png``, ``<name>.diff.png`` (previews and heat map)
+  and ``<name>.exr`` (the lossless ``result``, ``reference`` and ``error`` layers; ``.npz``
+  for dtypes EXR cannot hold) into ``artifacts_dir`` and raises :class:`ReferenceMismatch`, an
+  AssertionError whose message holds the figures and those paths.
+* Named configurations (:data:`CONFIGURATIONS`) and :func:`reference`: the export
+  (:func:`hybridocc.export.export`) of a configuration, rendered on demand and cached under
+  ``cache_dir/v<OUTPUT_FORMAT_VERSION>/<name>-<key>``, where the key is the SHA-256 of the
+  configuration (scene, probe -- by content for files and arrays --, settings except the
+  performance-only ``shadow_batch_size``, exported shadow maps) and the output-format version.
+  A :class:`Reference` gives the stage outputs (``ref["ao"]``), the exported inputs
+  (``ref.inputs["ssao_kernel"]``, ``ref.path`` for foreign loaders) and
+  :meth:`Reference.assert_matches`.  The pytest plugin (:mod:`hybridocc.pytest_plugin`) wraps
+  this in fixtures.
+"""
+import hashlib
+import json
+import os
+import re
+import tempfile
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from .. import pipeline
+from ..errors import ParameterError
+from ..formats.oracle import Export, export, load_export
+from ..io import atomic_output_dir, buffer_digest, file_digest, write_exr, write_png
+from ..model.probe import Probe
+from ..model.scene import Scene
+from ..pipeline import RenderSettings
+from ..scenes import BUILTIN_SCENES
+from .compare import compare, preview_image
+
+__all__ = ["CONFIGURATIONS", "Configuration", "configuration", "Reference", "reference", "ReferenceMismatch",
+           "assert_matches_reference", "write_artifacts"]
+
+SMALL = dict(width=64, height=48, lights=8, shadow_resolution=64, ssao_samples=8)
+
+#: named configurations: scene, probe (None = built-in) and RenderSettings overrides
+CONFIGURATIONS = {
+    "default-small": {"scene": "default", "settings": SMALL},
+    # the default scene with a large SSAO radius, so that ao_raw and ao are far from all ones
+    "default-ao": {"scene": "default", "settings": dict(SMALL, width=96, height=72, ssao_samples=16,
+                                                        ssao_radius=1.0)},
+    # enough lights and shadow-map texels for shadow edges to matter
+    "default-shadows": {"scene": "default", "settings": dict(width=160, height=120, lights=32,
+                                                             shadow_resolution=256, ssao_samples=16)},
+    "sphere-small": {"scene": "sphere", "settings": SMALL},
+    "plane-small": {"scene": "plane", "settings": SMALL},
+    "default": {"scene": "default", "settings": {}},
+}
+
+
+class ReferenceMismatch(AssertionError):
+    """A candidate does not match the reference; ``comparison`` and ``artifacts`` (paths) say how."""
+
+    def __init__(self, message, *, comparison, artifacts):
+        super().__init__(message)
+        self.comparison = comparison
+        self.artifacts = artifacts
+
+
+# --------------------------------------------------------------------------------------------
+# Configurations and the on-disk cache
+# --------------------------------------------------------------------------------------------
+
+
+def _describe_scene(scene):
+    if isinstance(scene, Scene):
+        return {"array": scene.digest()}
+    if isinstance(scene, str) and scene in BUILTIN_SCENES:
+        return {"builtin": scene}
+    path = os.fspath(scene)
+    if not os.path.isfile(path):
+        raise ParameterError(f"scene must be a built-in name ({', '.join(BUILTIN_SCENES)}), a Scene or a mesh "
+                             f"file; {path!r} is none of these")
+    return {"file": os.path.abspath(path), "sha256": file_digest(path)}
+
+
+def _describe_probe(probe, layout):
+    if probe is None:
+        return {"builtin": "default"}
+    if isinstance(probe, Probe):
+        return {"array": buffer_digest(probe.radiance), "layout": probe.layout}
+    path = os.fspath(probe)
+    if not os.path.isfile(path):
+        raise ParameterError(f"probe must be None, a Probe or an EXR file; {path!r} is none of these")
+    return {"file": os.path.abspath(path), "sha256": file_digest(path), "layout": layout}
+
+
+@dataclass(frozen=True, eq=False)
+class Configuration:
+    """What a reference is rendered from: ``scene``, ``probe``, ``probe_layout``, ``settings``
+    (RenderSettings), ``shadow_maps`` (export selection) and a ``name`` for its cache directory."""
+
+    name: str
+    scene: object
+    probe: object
+    settings: object
+    probe_layout: str = "auto"
+    shadow_maps: object = None
+
+    def description(self):
+        """JSON-ready description that defines the cache key."""
+        settings = asdict(self.settings)
+        settings.pop("shadow_batch_size", None)  # changes no output bit
+        maps = self.shadow_maps
+        if maps is not None and not isinstance(maps, str):
+            maps = [int(i) for i in maps]
+        # the version is read at call time, so a bumped OUTPUT_FORMAT_VERSION changes every key
+        return {"output_format_version": pipeline.OUTPUT_FORMAT_VERSION, "scene": _describe_scene(self.scene),
+                "probe": _describe_probe(self.probe, self.probe_layout), "settings": settings,
+                "shadow_maps": maps}
+
+    def key(self):
+        """SHA-256 (hex) of :meth:`description`."""
+        text = json.dumps(self.description(), sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(text.encode("utf-8")).hexdigest()
+
+    def directory_name(self):
+        return f"{self.name}-{self.key()[:16]}"
+
+
+_NAME = re.compile(r"[A-Za-z0-9_.-]{1,64}")
+
+
+def configuration(name=None, *, scene=None, probe=None, probe_layout="auto", settings=None, shadow_maps=None,
+                  **overrides):
+    """A :class:`Configuration` from a name of :data:`CONFIGURATIONS` and/or explicit parts.
+
+    Parameters
+    ----------
+    name : str or RenderSettings, optional
+        A named configuration (its scene and settings are the starting point), or settings.
+    scene, probe, probe_layout : optional
+        As for :func:`hybridocc.render`; replace the named configuration's.
+    settings : RenderSettings, optional
+        Replaces the named configuration's settings; ``overrides`` then replace single fields.
+    shadow_maps : optional
+        Shadow maps to export (see :func:`hybridocc.export.export`).
+    """
+    if isinstance(name, RenderSettings):
+        name, settings = None, name
+    base = {"scene": "default", "settings": {}}
+    if name is not None:
+        if name not in CONFIGURATIONS:
+            raise ParameterError(f"unknown hybridocc configuration {name!r}; named ones: {', '.join(CONFIGURATIONS)}")
+        base = CONFIGURATIONS[name]
+    try:
+        resolved = replace(settings if settings is not None else RenderSettings(**base["settings"]), **overrides)
+    except TypeError as exc:
+        raise ParameterError(f"bad configuration: {exc}") from None
+    customised = scene is not None or probe is not None or settings is not None or bool(overrides)
+    label = "custom" if name is None else (f"{name}-custom" if customised else name)
+    return Configuration(label, base["scene"] if scene is None else scene, base.get("probe") if probe is None
+                         else probe, resolved, probe_layout, shadow_maps)
+
+
+def reference(config=None, *, cache_dir, update=False, artifacts_dir=None, **kwargs):
+    """The :class:`Reference` of a configuration, from the cache or rendered and exported now.
+
+    Parameters
+    ----------
+    config : str, RenderSettings, Configuration or None
+        A named configuration, settings, or a ready :class:`Configuration`; ``kwargs`` go to
+        :func:`configuration`.
+    cache_dir : str or os.PathLike, keyword-only
+        Root of the cache; created if missing.
+    update : bool
+        Render and export again even if cached.
+    artifacts_dir : str or os.PathLike, optional
+        Where :meth:`Reference.assert_matches` writes images on failure.
+    """
+    config = config if isinstance(config, Configuration) else configuration(config, **kwargs)
+
+    key = config.key()
+    path = Path(cache_dir) / f"v{pipeline.OUTPUT_FORMAT_VERSION}" / config.directory_name()
+    loaded = None
+    if not update:
+        try:
+            loaded = load_export(path)
+        except Exception:  # noqa: BLE001 - missing, partial or foreign: render it again
+            loaded = None
+        if loaded is not None and loaded.meta.get("metadata", {}).get("cache_key") != key:
+            loaded = None
+    if loaded is None:
+        export(path, config.scene, config.probe, settings=config.settings, probe_layout=config.probe_layout,
+               shadow_maps=config.shadow_maps, metadata={"cache_key": key, "configuration": config.description()})
+        loaded = load_export(path)
+    return Reference(config, loaded, None if artifacts_dir is None else Path(artifacts_dir))
+
+
+@dataclass(eq=False)
+class Reference:
+    """Reference buffers of one configuration (an export directory in the cache).
+
+    ``ref[layer]`` / ``ref.buffers`` -- stage outputs; ``ref.inputs`` -- the :class:`Export`
+    (``ref.inputs["ssao_kernel"]``, ``ref.inputs.camera``, ...); ``ref.path`` -- the export
+    directory, for loaders written in another language; ``ref.settings``.
+    """
+
+    configuration: Configuration
+    inputs: object
+    artifacts_dir: Path | None = None
+    _buffers: dict = field(default=None, repr=False)
+
+    @property
+    def path(self):
+        return self.inputs.path
+
+    @property
+    def settings(self):
+        return self.inputs.settings
+
+    @property
+    def buffers(self):
+        if self._buffers is None:
+            self._buffers = self.inputs.outputs
+        return self._buffers
+
+    def __getitem__(self, layer):
+        try:
+            return self.buffers[layer]
+        except KeyError:
+            raise ParameterError(f"the reference has no layer {layer!r} (it has: {', '.join(self.buffers)})") from None
+
+    def assert_matches(self, candidate, *, layer, name=None, **tolerance):
+        """:func:`assert_matches_reference` of ``candidate`` against this reference's ``layer``."""
+        return assert_matches_reference(candidate, self, layer=layer, artifacts_dir=self.artifacts_dir, name=name,
+                                        **tolerance)
+
+
+# --------------------------------------------------------------------------------------------
+# The assertion
+# --------------------------------------------------------------------------------------------
+
+
+def _layer_of(source, layer, what):
+    """An array from an array, a mapping of layers, a RenderResult, Reference or Export."""
+    if isinstance(source, Export):
+        source = source.outputs
+    if isinstance(source, np.ndarray):
+        return source
+    if hasattr(source, "buffers") and not isinstance(source, dict):
+        source = source.buffers
+    if isinstance(source, dict):
+        if layer not in source:
+            raise ParameterError(f"the {what} has no layer {layer!r} (it has: {', '.join(map(str, source))})")
+        return np.asarray(source[layer])
+    return np.asarray(source)
+
+
+def _ssao_samples(source):
+    settings = getattr(source, "settings", None)
+    return getattr(settings, "ssao_samples", None)
+
+
+def default_artifacts_dir():
+    """``$HYBRIDOCC_ARTIFACTS`` if set, else a new temporary directory."""
+    env = os.environ.get("HYBRIDOCC_ARTIFACTS")
+    return Path(env) if env else Path(tempfile.mkdtemp(prefix="hybridocc-artifacts-"))
+
+
+def write_artifacts(comparison, candidate, reference, directory, name):
+    """Write previews, the heat map and the lossless arrays of a comparison; returns their paths."""
+    directory = Path(directory)
+    layer = comparison.layer
+    files = {}
+    with atomic_output_dir(directory) as staging:
+        for kind, image in (("result", preview_image(candidate, reference=reference, layer=layer)),
+                            ("reference", preview_image(reference, reference=reference, layer=layer)),
+                            ("diff", comparison.diff_image())):
+            file = f"{name}.{kind}.png"
+            write_png(staging.path(file), image)
+            files[kind] = directory / file
+        error = (candidate.astype(np.float64) - reference.astype(np.float64))
+        if candidate.dtype == np.float32:
+            file = f"{name}.exr"
+            write_exr(staging.path(file), {"result": candidate, "reference": reference,
+                                           "error": error.astype(np.float32)})
+        else:
+            file = f"{name}.npz"
+            with open(staging.path(file), "xb") as handle:
+                np.savez(handle, result=candidate, reference=reference, error=error)
+        files["arrays"] = directory / file
+    return files
+
+
+def assert_matches_reference(candidate, reference, *, layer, artifacts_dir=None, name=None, tolerance=None,
+                             **tolerance_overrides):
+    """Assert that ``candidate`` matches ``reference`` on ``layer``; write images if it does not.
+
+    Parameters
+    ----------
+    candidate : numpy.ndarray (H, W) or (H, W, C), or a mapping / RenderResult holding ``layer``
+        The implementation under test's buffer.
+    reference : numpy.ndarray, mapping, RenderResult, :class:`Reference` or Export
+        hybridocc's buffer; a Reference also supplies K for the ``ao_raw`` tolerance.
+    layer : str, keyword-only
+        Layer name (picks the default tolerance, labels the files).
+    artifacts_dir : str or os.PathLike, optional
+        Where to write the images on failure; default ``$HYBRIDOCC_ARTIFACTS`` or a new
+        temporary directory.
+    name : str, optional
+        File name stem; default the layer name.
+    tolerance : Tolerance, optional; ``tolerance_overrides`` (max_abs=..., position_tolerance=...,
+        ...) override single fields, as for :func:`hybridocc.compare.compare`.
+
+    Returns
+    -------
+    Comparison
+        When the candidate passes.
+
+    Raises
+    ------
+    ReferenceMismatch (AssertionError)
+        When it fails: the message gives the figures and the paths written.
+    ParameterError
+        Bad input: shapes or dtypes that differ, a missing layer, a non-finite reference.
+    """
+    cand = _layer_of(candidate, layer, "candidate")
+    ref = _layer_of(reference, layer, "reference")
+    tolerance_overrides.setdefault("ssao_samples", _ssao_samples(reference))
+    comparison = compare(ref, cand, layer=layer, tolerance=tolerance, nonfinite="fail", **tolerance_overrides)
+    if comparison:
+        return comparison
+    directory = Path(artifacts_dir) if artifacts_dir is not None else default_artifacts_dir()
+    stem = name or layer
+    if not _NAME.fullmatch(stem):
+        raise ParameterError(f"artifact name must match [A-Za-z0-9_.-]{{1,64}}, got {stem!r}")
+    files = write_artifacts(comparison, cand, ref, directory, stem)
+    message = (f"candidate does not match the hybridocc reference\n{comparison.summary()}\n"
+               f"  artifacts in {directory}: " + ", ".join(p.name for p in files.values()))
+    raise ReferenceMismatch(message, comparison=comparison, artifacts=files)

@@ -1,0 +1,23 @@
+"""The one registry of built-in scenes: ``default``, ``sphere``, ``plane`` and the study scene ``fins``.
+
+A new built-in scene is a constructor returning a :class:`~hybridocc.model.scene.Scene`, added
+to :data:`BUILTIN_SCENES` here (docs/architecture.md).
+"""
+from ..model.scene import Scene, load_scene
+from .builtin import default_scene, plane_scene, sphere_scene
+from .study import STUDY_SCENES, fins_scene
+
+__all__ = ["BUILTIN_SCENES", "default_scene", "sphere_scene", "plane_scene", "fins_scene", "get_scene"]
+
+BUILTIN_SCENES = {"default": default_scene, "sphere": sphere_scene, "plane": plane_scene, **STUDY_SCENES}
+
+
+def get_scene(name_or_path):
+    """A Scene as given, a built-in scene by name (``default``, ``sphere``, ``plane``, ``fins``),
+    else a mesh file path to load with :func:`~hybridocc.model.scene.load_scene`."""
+    if isinstance(name_or_path, Scene):
+        return name_or_path
+    key = str(name_or_path)
+    if key in BUILTIN_SCENES:
+        return BUILTIN_SCENES[key]()
+    return load_scene(key)

@@ -1,0 +1,634 @@
+"""Numba kernels of the rasterizer: one core for the G-buffer and every shadow map.
+
+The contract is docs/rasterization.md; every formula below is written there, in the same
+order of operations, so that another implementation (or tests/raster_reference.py, which is
+written from that text alone) reproduces the bits.  In short:
+
+* corners in the triangle's *canonical order* (world position, lexicographic), so that no
+  result depends on which corner a face lists first or on its winding;
+* G-buffer: Sutherland-Hodgman clipping in homogeneous space (near, far, guard band), the
+  clipped polygon fanned from its first corner;
+* corners snapped to 1/256 pixel, round half to even; 64-bit integer edge functions at pixel
+  centres (+0.5), top-left fill rule; zero-area triangles and pieces draw nothing;
+* depth ``z = float32((E0 s0 + E1 s1) + E2 s2)`` with ``s_k = z_k / A``; test LESS, fragments
+  of a pixel arrive in triangle index order, so equal depths go to the lower index;
+* perspective-correct weights ``b_k = (sum_j E_j q_j beta_jk) / (sum_j E_j q_j)`` of the
+  original triangle's canonical corners, attributes interpolated from them in canonical order;
+* the G-buffer is drawn in screen tiles in parallel (each tile draws its triangles in index
+  order, so the buffers do not depend on the tile size or the thread count); shadow maps are
+  parallel over lights.
+"""
+import numpy as np
+from numba import prange
+
+from .._jit import ngjit, ngjit_parallel
+
+SUBPIXEL_BITS = 8
+SUBPIXELS = 1 << SUBPIXEL_BITS  # 256 steps per pixel
+HALF_PIXEL = SUBPIXELS // 2  # pixel centres sit at +0.5
+GUARD_BAND = 64.0  # after clipping |x|, |y| <= 64 w, i.e. |x_ndc|, |y_ndc| <= 64
+NDC_LIMIT = 65.0  # hard guard on clipped corners (round-off): beyond it the triangle is dropped
+
+FILL_TOP_LEFT = 0  # Direct3D 10+/Vulkan/OpenGL: edges on the top or left of a triangle own their pixels
+FILL_BOTTOM_RIGHT = 1  # the mirror rule, for comparisons with rasterizers that use it
+
+KIND_NONE = 0  # draws nothing: coincident corners, rejected, or zero snapped area
+KIND_WHOLE = 1  # every corner inside every clip plane: drawn from its snapped vertices
+KIND_CLIPPED = 2  # crosses a clip plane: drawn as the fan of its clipped polygon
+
+N_PLANES = 6  # near z >= 0, far z <= w, x >= -g w, x <= g w, y >= -g w, y <= g w
+POLY_COLUMNS = 7  # clipped-polygon corner: x, y, z, w (clip space), beta0, beta1, beta2
+POLY_CAPACITY = 48  # a convex triangle clipped by 6 planes has <= 9 corners; room for round-off
+
+#: bounding boxes at least this many columns wide are walked row by row over the columns that
+#: may pass (span_bound); narrower ones test every pixel
+SPAN_MIN_WIDTH = 8
+#: the default G-buffer tile side in pixels (benchmarks/bench_raster.py)
+DEFAULT_TILE_SIZE = 64
+
+
+# --------------------------------------------------------------------------- shared core
+
+@ngjit
+def snap(value):
+    """Window coordinate (pixels, float64) -> int64 fixed point with 8 fractional bits.
+
+    ``rint(value * 256)``: the product is exact (a power of two), and ``rint`` rounds to the
+    nearest integer, halves to even (IEEE roundToIntegralTiesToEven) -- exact, no double rounding.
+    """
+    return np.int64(np.rint(value * SUBPIXELS))
+
+
+@ngjit
+def owns_edge(dx, dy, fill_rule):
+    """Whether an edge with direction (dx, dy) (y down, triangle on its right) owns pixels on it.
+
+    With positive area orientation, a *top* edge is horizontal and runs in +x, a *left* edge
+    runs up (dy < 0).  Written with bitwise operators, so it compiles without branches.
+    """
+    top_left = (dy < 0) | ((dy == 0) & (dx > 0))
+    return top_left ^ (fill_rule != FILL_TOP_LEFT)
+
+
+@ngjit
+def edge_setup(xa, ya, xb, yb, cx, cy, fill_rule):
+    """Edge a->b: (step per column, step per row, value at the centre (cx, cy), ownership bias).
+
+    The value is ``E_ab(P) = (Xb - Xa)(Py - Ya) - (Yb - Ya)(Px - Xa)``; a centre is inside the edge
+    when ``E >= bias`` (bias 0 on an owned edge, 1 otherwise: E == 0 counts only there).
+    """
+    dx, dy = xb - xa, yb - ya
+    bias = np.int64(1) - np.int64(owns_edge(dx, dy, fill_rule))
+    return -dy * SUBPIXELS, dx * SUBPIXELS, dx * (cy - ya) - dy * (cx - xa), bias
+
+
+@ngjit
+def pixel_span(lo, hi, first, last):
+    """First and last pixel index whose centre c * 256 + 128 lies in [lo, hi], clamped to
+    [first, last]."""
+    # arithmetic shifts are floor divisions by 256 (and much cheaper than 64-bit division)
+    return max(first, -((HALF_PIXEL - lo) >> SUBPIXEL_BITS)), min(last, (hi - HALF_PIXEL) >> SUBPIXEL_BITS)
+
+
+@ngjit
+def precedes(xa, ya, za, a, xb, yb, zb, b):
+    """Canonical corner order: world position (x, y, z) lexicographic, then vertex index.
+
+    Scalars only (no array argument per call) and bitwise operators (no branches: the outcomes
+    are random)."""
+    return (xa < xb) | ((xa == xb) & ((ya < yb) | ((ya == yb) & ((za < zb) | ((za == zb) & (a < b))))))
+
+
+@ngjit
+def sort_corners(a, xa, ya, za, b, xb, yb, zb, c, xc, yc, zc):
+    """Three corners (index, world position) in canonical order: (c0, c1, c2, odd, coincident).
+
+    ``odd``: the sort is an odd permutation of the given order (the winding is reversed);
+    ``coincident``: two corners share a world position (the triangle draws nothing).  A
+    three-element sorting network whose swaps are selects; scalars only."""
+    s0 = precedes(xb, yb, zb, b, xa, ya, za, a)
+    a, xa, ya, za, b, xb, yb, zb = (b, xb, yb, zb, a, xa, ya, za) if s0 else (a, xa, ya, za, b, xb, yb, zb)
+    s1 = precedes(xc, yc, zc, c, xb, yb, zb, b)
+    b, xb, yb, zb, c, xc, yc, zc = (c, xc, yc, zc, b, xb, yb, zb) if s1 else (b, xb, yb, zb, c, xc, yc, zc)
+    s2 = precedes(xb, yb, zb, b, xa, ya, za, a)
+    a, xa, ya, za, b, xb, yb, zb = (b, xb, yb, zb, a, xa, ya, za) if s2 else (a, xa, ya, za, b, xb, yb, zb)
+    coincident = ((xa == xb) & (ya == yb) & (za == zb)) | ((xb == xc) & (yb == yc) & (zb == zc))
+    return a, b, c, s0 ^ s1 ^ s2, coincident
+
+
+@ngjit
+def canonical_faces(vertices, faces, canon, odd):
+    """Every face's corners in canonical order: canon (F, 3) int32, with -1 in column 0 where two
+    corners share a world position; odd (F,) bool (see :func:`sort_corners`).
+
+    Serial: a few milliseconds for 100k faces, and one parallel region less to wake the
+    worker threads for (which can cost more than that on a busy machine)."""
+    for t in range(faces.shape[0]):
+        a, b, c = faces[t, 0], faces[t, 1], faces[t, 2]
+        c0, c1, c2, o, coincident = sort_corners(a, vertices[a, 0], vertices[a, 1], vertices[a, 2],
+                                                 b, vertices[b, 0], vertices[b, 1], vertices[b, 2],
+                                                 c, vertices[c, 0], vertices[c, 1], vertices[c, 2])
+        canon[t, 0] = -1 if coincident else c0
+        canon[t, 1] = c1
+        canon[t, 2] = c2
+        odd[t] = o
+
+
+@ngjit
+def affine(m0, m1, m2, m3, x, y, z):
+    """One matrix row applied to (x, y, z, 1): ((m0 x + m1 y) + m2 z) + m3, float64, no FMA.
+
+    The row is passed as scalars: kernels load their matrix once, not per vertex (an array
+    argument per call costs reference-count updates, which the threads would contend for)."""
+    return ((m0 * x + m1 * y) + m2 * z) + m3
+
+
+@ngjit
+def span_bound(r, a, o, inv_a, col0, lo, hi):
+    """Narrow the candidate columns [lo, hi] of a row to those that may pass the edge test
+    ``r + a (col - col0) >= o``, conservatively (by one column on each side of the float64
+    estimate): the exact integer test still decides every pixel, this only skips pixels that
+    certainly fail it.  Returns (lo, hi); lo > hi when none can pass."""
+    if a == 0:
+        return (lo, hi) if r >= o else (hi + 1, hi)
+    t = np.float64(o - r) * inv_a  # the crossing column, minus col0
+    t = min(max(t, -2.0), np.float64(hi - col0 + 2))  # keeps the int conversion in range
+    if a > 0:
+        return max(lo, col0 + np.int64(np.floor(t)) - 1), hi
+    return lo, min(hi, col0 + np.int64(np.floor(t)) + 1)
+
+
+@ngjit
+def depth_at(v0, v1, v2, s0, s1, s2):
+    """Section 6: f32((E0 s0 + E1 s1) + E2 s2), the E converted to float64."""
+    return np.float32((np.float64(v0) * s0 + np.float64(v1) * s1) + np.float64(v2) * s2)
+
+
+@ngjit_parallel
+def rasterize_depth_maps(vertices, faces, matrices, fill_rule, maps):
+    """Orthographic depth maps, one per light, lights in parallel (each map drawn serially).
+
+    vertices (V, 3) float32, faces (F, 3) int32, matrices (B, 3, 4) float64 world ->
+    (x_texel, y_texel, depth); maps (B, R, R) float32 cleared to 1 by the caller.  No clipping:
+    a triangle with a corner outside |x|, |y| <= 64 R (never, for frames fitted to the scene)
+    is dropped, which keeps every edge function inside int64.
+
+    The triangle loop is written out here rather than in a helper (no call, no array argument
+    per triangle: this loop is the hot spot of a frame).  Narrow bounding boxes are tested
+    texel by texel, wide ones (long slivers seen by grazing lights) only on the columns that
+    :func:`span_bound` leaves per row; the same exact test decides every texel either way.
+    """
+    nv, nf = vertices.shape[0], faces.shape[0]
+    canon = np.empty((nf, 3), np.int32)
+    odd = np.empty(nf, np.bool_)
+    canonical_faces(vertices, faces, canon, odd)
+    limit = GUARD_BAND * maps.shape[1]
+    for b in prange(maps.shape[0]):
+        m00, m01, m02, m03 = matrices[b, 0, 0], matrices[b, 0, 1], matrices[b, 0, 2], matrices[b, 0, 3]
+        m10, m11, m12, m13 = matrices[b, 1, 0], matrices[b, 1, 1], matrices[b, 1, 2], matrices[b, 1, 3]
+        m20, m21, m22, m23 = matrices[b, 2, 0], matrices[b, 2, 1], matrices[b, 2, 2], matrices[b, 2, 3]
+        sx = np.empty(nv, np.int64)
+        sy = np.empty(nv, np.int64)
+        sz = np.empty(nv)
+        valid = np.empty(nv, np.bool_)
+        all_valid = True
+        for i in range(nv):  # snap once per vertex: shared edges stay identical
+            x, y, z = np.float64(vertices[i, 0]), np.float64(vertices[i, 1]), np.float64(vertices[i, 2])
+            tx = affine(m00, m01, m02, m03, x, y, z)
+            ty = affine(m10, m11, m12, m13, x, y, z)
+            sz[i] = affine(m20, m21, m22, m23, x, y, z)
+            ok = abs(tx) <= limit and abs(ty) <= limit  # False for nan too
+            valid[i] = ok
+            all_valid = all_valid and ok
+            sx[i] = snap(tx) if ok else 0
+            sy[i] = snap(ty) if ok else 0
+        depth = maps[b]
+        last_row, last_col = depth.shape[0] - 1, depth.shape[1] - 1
+        for t in range(nf):
+            c0 = canon[t, 0]
+            if c0 < 0:
+                continue  # coincident corners
+            c1, c2 = canon[t, 1], canon[t, 2]
+            if not all_valid and not (valid[c0] and valid[c1] and valid[c2]):
+                continue
+            x0, y0, x1, y1, x2, y2 = sx[c0], sy[c0], sx[c1], sy[c1], sx[c2], sy[c2]
+            col0, col1 = pixel_span(min(x0, x1, x2), max(x0, x1, x2), 0, last_col)
+            if col0 > col1:
+                continue  # no texel centre column inside the bounding box
+            row0, row1 = pixel_span(min(y0, y1, y2), max(y0, y1, y2), 0, last_row)
+            if row0 > row1:
+                continue
+            area = (x1 - x0) * (y2 - y0) - (y1 - y0) * (x2 - x0)
+            if area == 0:
+                continue  # zero-area (including collinear after snapping): covers nothing
+            z0, z1, z2 = sz[c0], sz[c1], sz[c2]
+            neg = area < 0  # orient so that the area is positive: swap corners 1 and 2
+            x1, x2 = (x2, x1) if neg else (x1, x2)
+            y1, y2 = (y2, y1) if neg else (y1, y2)
+            z1, z2 = (z2, z1) if neg else (z1, z2)
+            area = -area if neg else area
+            cx = np.int64(col0) * SUBPIXELS + HALF_PIXEL  # first texel centre, fixed point
+            cy = np.int64(row0) * SUBPIXELS + HALF_PIXEL
+            a0, b0, r0, o0 = edge_setup(x1, y1, x2, y2, cx, cy, fill_rule)  # opposite corner 0
+            a1, b1, r1, o1 = edge_setup(x2, y2, x0, y0, cx, cy, fill_rule)
+            a2, b2, r2, o2 = edge_setup(x0, y0, x1, y1, cx, cy, fill_rule)
+            fa = np.float64(area)
+            s0, s1, s2 = z0 / fa, z1 / fa, z2 / fa
+            if col1 - col0 < SPAN_MIN_WIDTH:  # narrow: test every texel of the box
+                for row in range(row0, row1 + 1):
+                    v0, v1, v2 = r0, r1, r2
+                    for col in range(col0, col1 + 1):
+                        if v0 >= o0 and v1 >= o1 and v2 >= o2:
+                            z = depth_at(v0, v1, v2, s0, s1, s2)
+                            if z < depth[row, col]:
+                                depth[row, col] = z
+                        v0 += a0
+                        v1 += a1
+                        v2 += a2
+                    r0 += b0
+                    r1 += b1
+                    r2 += b2
+            else:  # wide: per row, only the columns that may pass
+                i0 = 1.0 / np.float64(a0) if a0 != 0 else 0.0
+                i1 = 1.0 / np.float64(a1) if a1 != 0 else 0.0
+                i2 = 1.0 / np.float64(a2) if a2 != 0 else 0.0
+                for row in range(row0, row1 + 1):
+                    lo, hi = span_bound(r0, a0, o0, i0, col0, col0, col1)
+                    lo, hi = span_bound(r1, a1, o1, i1, col0, lo, hi)
+                    lo, hi = span_bound(r2, a2, o2, i2, col0, lo, hi)
+                    if lo <= hi:
+                        d = lo - col0
+                        v0, v1, v2 = r0 + a0 * d, r1 + a1 * d, r2 + a2 * d
+                        for col in range(lo, hi + 1):
+                            if v0 >= o0 and v1 >= o1 and v2 >= o2:
+                                z = depth_at(v0, v1, v2, s0, s1, s2)
+                                if z < depth[row, col]:
+                                    depth[row, col] = z
+                            v0 += a0
+                            v1 += a1
+                            v2 += a2
+                    r0 += b0
+                    r1 += b1
+                    r2 += b2
+
+
+# --------------------------------------------------------------------------- G-buffer
+
+@ngjit
+def plane_distance(p, x, y, z, w):
+    """Signed distance of a clip-space point to clip plane p (inside when >= 0)."""
+    if p == 0:
+        return z  # near: z >= 0
+    if p == 1:
+        return w - z  # far: z <= w
+    if p == 2:
+        return x + GUARD_BAND * w  # x >= -g w
+    if p == 3:
+        return GUARD_BAND * w - x  # x <= g w
+    if p == 4:
+        return y + GUARD_BAND * w  # y >= -g w
+    return GUARD_BAND * w - y  # y <= g w
+
+
+@ngjit
+def outside_mask(x, y, z, w):
+    """Bit p set when the point lies outside clip plane p."""
+    mask = 0
+    for p in range(N_PLANES):
+        if not plane_distance(p, x, y, z, w) >= 0:  # nan counts as outside
+            mask |= 1 << p
+    return mask
+
+
+@ngjit
+def window_x(x, w, width):
+    """x_win = (x / w + 1) * (W / 2), float64."""
+    return (x / w + 1.0) * (0.5 * width)
+
+
+@ngjit
+def window_y(y, w, height):
+    """y_win = (1 - y / w) * (H / 2), float64: rows go down."""
+    return (1.0 - y / w) * (0.5 * height)
+
+
+@ngjit
+def clip_against(poly, count, p, out):
+    """Clip the polygon poly[:count] against plane p (Sutherland-Hodgman) into out; new count.
+
+    Rows are (x, y, z, w, beta0, beta1, beta2).  On a crossing edge the new corner is
+    interpolated from the inside corner I towards the outside one O, ``t = d_I / (d_I - d_O)``,
+    ``p = I + t (O - I)`` per column, and then put exactly on the plane (near: z = 0; far:
+    z = w; guard band: x or y = -+64 w), so the result does not depend on which way round the
+    edge was walked and every corner satisfies the plane exactly.
+    """
+    n = 0
+    for i in range(count):
+        j = i + 1 if i + 1 < count else 0
+        da = plane_distance(p, poly[i, 0], poly[i, 1], poly[i, 2], poly[i, 3])
+        db = plane_distance(p, poly[j, 0], poly[j, 1], poly[j, 2], poly[j, 3])
+        if da >= 0:
+            if n < POLY_CAPACITY:
+                for c in range(POLY_COLUMNS):
+                    out[n, c] = poly[i, c]
+            n += 1
+        if (da >= 0) != (db >= 0):
+            if da >= 0:
+                ii, oo, di, do = i, j, da, db
+            else:
+                ii, oo, di, do = j, i, db, da
+            t = di / (di - do)
+            if n < POLY_CAPACITY:
+                for c in range(POLY_COLUMNS):
+                    out[n, c] = poly[ii, c] + t * (poly[oo, c] - poly[ii, c])
+                w = out[n, 3]
+                if p == 0:
+                    out[n, 2] = 0.0
+                elif p == 1:
+                    out[n, 2] = w
+                elif p == 2:
+                    out[n, 0] = -(GUARD_BAND * w)
+                elif p == 3:
+                    out[n, 0] = GUARD_BAND * w
+                elif p == 4:
+                    out[n, 1] = -(GUARD_BAND * w)
+                else:
+                    out[n, 1] = GUARD_BAND * w
+            n += 1
+    return n
+
+
+@ngjit
+def clip_triangle(clip, c0, c1, c2, mask, poly, scratch):
+    """Clip the triangle (c0, c1, c2) (canonical order; clip (V, 4)) against the planes in
+    ``mask`` (the OR of its corners' outside masks), in plane order; result in poly, returns the
+    corner count (0 when fewer than 3 corners remain, or a corner has w <= 0, or the polygon
+    outgrew POLY_CAPACITY, which a convex polygon cannot)."""
+    corners = (c0, c1, c2)
+    for k in range(3):
+        for c in range(4):
+            poly[k, c] = clip[corners[k], c]
+        for c in range(3):
+            poly[k, 4 + c] = 1.0 if c == k else 0.0
+    count = 3
+    for p in range(N_PLANES):
+        if mask & (1 << p):
+            count = clip_against(poly, count, p, scratch)
+            if count > POLY_CAPACITY:
+                return 0
+            for k in range(count):
+                for c in range(POLY_COLUMNS):
+                    poly[k, c] = scratch[k, c]
+            if count < 3:
+                return 0
+    for k in range(count):
+        if not poly[k, 3] > 0:
+            return 0
+    return count
+
+
+@ngjit
+def project_polygon(poly, count, width, height, px, py, pz, pq):
+    """Snapped window coordinates, NDC depth z / w and q = 1 / w of each polygon corner.
+
+    Returns False when a corner's |x / w| or |y / w| exceeds NDC_LIMIT (or is NaN): the hard
+    guard that keeps every edge function inside int64 whatever the round-off of clipping.
+    """
+    for k in range(count):
+        w = poly[k, 3]
+        xn = poly[k, 0] / w
+        yn = poly[k, 1] / w
+        if not (abs(xn) <= NDC_LIMIT and abs(yn) <= NDC_LIMIT):
+            return False
+        px[k] = snap((xn + 1.0) * (0.5 * width))
+        py[k] = snap((1.0 - yn) * (0.5 * height))
+        pz[k] = poly[k, 2] / w
+        pq[k] = 1.0 / w
+    return True
+
+
+@ngjit
+def polygon_setup(px, py, count):
+    """(doubled signed area by the shoelace formula, any fan piece of non-zero area,
+    min x, max x, min y, max y) of a snapped polygon, all exact int64."""
+    area = np.int64(0)
+    any_piece = False
+    for k in range(count):
+        m = k + 1 if k + 1 < count else 0
+        area += px[k] * py[m] - px[m] * py[k]
+    for k in range(1, count - 1):
+        m = k + 1
+        if (px[k] - px[0]) * (py[m] - py[0]) - (py[k] - py[0]) * (px[m] - px[0]) != 0:
+            any_piece = True
+    x_lo, x_hi, y_lo, y_hi = px[0], px[0], py[0], py[0]
+    for k in range(1, count):
+        x_lo, x_hi = min(x_lo, px[k]), max(x_hi, px[k])
+        y_lo, y_hi = min(y_lo, py[k]), max(y_hi, py[k])
+    return area, any_piece, x_lo, x_hi, y_lo, y_hi
+
+
+@ngjit_parallel
+def rasterize_gbuffer(vertices, faces, attributes, view_projection, fill_rule, tile_size,
+                      depth, tri_id, bary, front, attr_out):
+    """G-buffer: every triangle through ``view_projection``, tiles in parallel.
+
+    vertices (V, 3) float32, faces (F, 3) int32, attributes (V, C) float32 (C may be 0),
+    view_projection (4, 4) float64, tile_size (pixels; <= 0: one tile, drawn serially).
+    Outputs, cleared by the caller: depth (H, W) float32 (1.0), tri_id (H, W) int32 (-1);
+    written on covered pixels: bary (H, W, 2) float32 weights of the face's corners 1 and 2,
+    front (H, W) bool, attr_out (H, W, C) float32 interpolated attributes.
+
+    Two parallel regions: the per-triangle set-up (canonical order, clipping, bounding box),
+    then the tiles, each drawing its triangles in index order and then resolving its pixels
+    (facing, barycentrics, attributes).  Every tile writes only its own pixels.
+    """
+    height, width = depth.shape
+    nv, nf = vertices.shape[0], faces.shape[0]
+    # 1. per vertex: clip coordinates, outside mask; window position of vertices inside all planes
+    clip = np.empty((nv, 4))
+    mask = np.empty(nv, np.int32)
+    sx = np.zeros(nv, np.int64)
+    sy = np.zeros(nv, np.int64)
+    sz = np.zeros(nv)
+    sq = np.zeros(nv)
+    m = view_projection
+    m00, m01, m02, m03, m10, m11, m12, m13 = m[0, 0], m[0, 1], m[0, 2], m[0, 3], m[1, 0], m[1, 1], m[1, 2], m[1, 3]
+    m20, m21, m22, m23, m30, m31, m32, m33 = m[2, 0], m[2, 1], m[2, 2], m[2, 3], m[3, 0], m[3, 1], m[3, 2], m[3, 3]
+    for i in range(nv):  # serial: cheap, and one parallel region less
+        x, y, z = np.float64(vertices[i, 0]), np.float64(vertices[i, 1]), np.float64(vertices[i, 2])
+        cx = affine(m00, m01, m02, m03, x, y, z)
+        cy = affine(m10, m11, m12, m13, x, y, z)
+        cz = affine(m20, m21, m22, m23, x, y, z)
+        cw = affine(m30, m31, m32, m33, x, y, z)
+        clip[i, 0], clip[i, 1], clip[i, 2], clip[i, 3] = cx, cy, cz, cw
+        bits = outside_mask(cx, cy, cz, cw)
+        if bits == 0 and not cw > 0:
+            bits = 1  # w <= 0 with 0 <= z <= w: only the point (0, 0, 0, 0); treated as outside near
+        mask[i] = bits
+        if bits == 0:
+            sx[i] = snap(window_x(cx, cw, width))
+            sy[i] = snap(window_y(cy, cw, height))
+            sz[i] = cz / cw
+            sq[i] = 1.0 / cw
+    # 2. per triangle: canonical corners, kind, facing, the range of tiles its box touches
+    side = tile_size if tile_size > 0 else max(width, height)
+    ntx = (width + side - 1) // side
+    nty = (height + side - 1) // side
+    canon = np.empty((nf, 3), np.int32)
+    kind = np.zeros(nf, np.int8)
+    facing = np.zeros(nf, np.bool_)
+    tiles = np.empty((nf, 4), np.int64)  # first and last tile row, first and last tile column
+    for t in prange(nf):
+        a, b, c = faces[t, 0], faces[t, 1], faces[t, 2]
+        c0, c1, c2, odd, coincident = sort_corners(a, vertices[a, 0], vertices[a, 1], vertices[a, 2],
+                                                   b, vertices[b, 0], vertices[b, 1], vertices[b, 2],
+                                                   c, vertices[c, 0], vertices[c, 1], vertices[c, 2])
+        canon[t, 0], canon[t, 1], canon[t, 2] = c0, c1, c2
+        if coincident:
+            continue
+        m_or = mask[c0] | mask[c1] | mask[c2]
+        if mask[c0] & mask[c1] & mask[c2]:
+            continue  # all corners outside one plane
+        if m_or == 0:
+            x0, y0, x1, y1, x2, y2 = sx[c0], sy[c0], sx[c1], sy[c1], sx[c2], sy[c2]
+            area = (x1 - x0) * (y2 - y0) - (y1 - y0) * (x2 - x0)
+            if area == 0:
+                continue
+            x_lo, x_hi = min(x0, x1, x2), max(x0, x1, x2)
+            y_lo, y_hi = min(y0, y1, y2), max(y0, y1, y2)
+            k = KIND_WHOLE
+        else:
+            poly = np.empty((POLY_CAPACITY, POLY_COLUMNS))
+            scratch = np.empty((POLY_CAPACITY, POLY_COLUMNS))
+            count = clip_triangle(clip, c0, c1, c2, m_or, poly, scratch)
+            if count < 3:
+                continue
+            px = np.empty(count, np.int64)
+            py = np.empty(count, np.int64)
+            pz = np.empty(count)
+            pq = np.empty(count)
+            if not project_polygon(poly, count, width, height, px, py, pz, pq):
+                continue
+            area, any_piece, x_lo, x_hi, y_lo, y_hi = polygon_setup(px, py, count)
+            if not any_piece:
+                continue
+            k = KIND_CLIPPED
+        col0, col1 = pixel_span(x_lo, x_hi, 0, width - 1)
+        row0, row1 = pixel_span(y_lo, y_hi, 0, height - 1)
+        if col0 > col1 or row0 > row1:
+            continue
+        kind[t] = k
+        facing[t] = (area > 0) if odd else (area < 0)  # face-order area < 0: counter-clockwise in NDC
+        tiles[t, 0], tiles[t, 1], tiles[t, 2], tiles[t, 3] = row0 // side, row1 // side, col0 // side, col1 // side
+    # 3. bin the triangles into tiles, in index order
+    n_tiles = ntx * nty
+    start = np.zeros(n_tiles + 1, np.int64)
+    for t in range(nf):
+        if kind[t] != KIND_NONE:
+            for ty in range(tiles[t, 0], tiles[t, 1] + 1):
+                for tx in range(tiles[t, 2], tiles[t, 3] + 1):
+                    start[ty * ntx + tx + 1] += 1
+    for i in range(n_tiles):
+        start[i + 1] += start[i]
+    fill = start[:n_tiles].copy()
+    lists = np.empty(start[n_tiles], np.int32)
+    for t in range(nf):
+        if kind[t] != KIND_NONE:
+            for ty in range(tiles[t, 0], tiles[t, 1] + 1):
+                for tx in range(tiles[t, 2], tiles[t, 3] + 1):
+                    lists[fill[ty * ntx + tx]] = t
+                    fill[ty * ntx + tx] += 1
+    # 4. draw: tiles in parallel, each tile its triangles in index order.  The piece loop is
+    # written out here (no helper taking the output arrays per triangle: passing an array
+    # costs reference-count updates, which the threads would contend for)
+    n_attr = attributes.shape[1]
+    for i in prange(n_tiles):
+        ty, tx = i // ntx, i % ntx
+        row_lo, col_lo = ty * side, tx * side
+        row_hi, col_hi = min(row_lo + side, height) - 1, min(col_lo + side, width) - 1
+        # the perspective-correct canonical weights of the fragment each pixel holds
+        weights = np.empty((row_hi - row_lo + 1, col_hi - col_lo + 1, 3))
+        poly = np.empty((POLY_CAPACITY, POLY_COLUMNS))
+        scratch = np.empty((POLY_CAPACITY, POLY_COLUMNS))
+        px = np.empty(POLY_CAPACITY, np.int64)
+        py = np.empty(POLY_CAPACITY, np.int64)
+        pz = np.empty(POLY_CAPACITY)
+        pq = np.empty(POLY_CAPACITY)
+        for j in range(start[i], start[i + 1]):
+            t = lists[j]
+            c0, c1, c2 = canon[t, 0], canon[t, 1], canon[t, 2]
+            whole = kind[t] == KIND_WHOLE
+            n_pieces = 1
+            if not whole:
+                count = clip_triangle(clip, c0, c1, c2, mask[c0] | mask[c1] | mask[c2], poly, scratch)
+                project_polygon(poly, count, width, height, px, py, pz, pq)
+                n_pieces = count - 2
+            for piece in range(n_pieces):
+                # the piece's corners: the triangle's own, or the fan (0, piece + 1, piece + 2)
+                if whole:
+                    x0, y0, z0, q0, b00, b01, b02 = sx[c0], sy[c0], sz[c0], sq[c0], 1.0, 0.0, 0.0
+                    x1, y1, z1, q1, b10, b11, b12 = sx[c1], sy[c1], sz[c1], sq[c1], 0.0, 1.0, 0.0
+                    x2, y2, z2, q2, b20, b21, b22 = sx[c2], sy[c2], sz[c2], sq[c2], 0.0, 0.0, 1.0
+                else:
+                    k1, k2 = piece + 1, piece + 2
+                    x0, y0, z0, q0, b00, b01, b02 = px[0], py[0], pz[0], pq[0], poly[0, 4], poly[0, 5], poly[0, 6]
+                    x1, y1, z1, q1 = px[k1], py[k1], pz[k1], pq[k1]
+                    b10, b11, b12 = poly[k1, 4], poly[k1, 5], poly[k1, 6]
+                    x2, y2, z2, q2 = px[k2], py[k2], pz[k2], pq[k2]
+                    b20, b21, b22 = poly[k2, 4], poly[k2, 5], poly[k2, 6]
+                area = (x1 - x0) * (y2 - y0) - (y1 - y0) * (x2 - x0)
+                if area == 0:
+                    continue
+                if area < 0:  # orient so that the area is positive: swap corners 1 and 2
+                    x1, y1, z1, q1, b10, b11, b12, x2, y2, z2, q2, b20, b21, b22 = \
+                        x2, y2, z2, q2, b20, b21, b22, x1, y1, z1, q1, b10, b11, b12
+                    area = -area
+                col0, col1 = pixel_span(min(x0, x1, x2), max(x0, x1, x2), col_lo, col_hi)
+                row0, row1 = pixel_span(min(y0, y1, y2), max(y0, y1, y2), row_lo, row_hi)
+                if col0 > col1 or row0 > row1:
+                    continue
+                cx = np.int64(col0) * SUBPIXELS + HALF_PIXEL
+                cy = np.int64(row0) * SUBPIXELS + HALF_PIXEL
+                a0, s_row0, r0, o0 = edge_setup(x1, y1, x2, y2, cx, cy, fill_rule)  # opposite corner 0
+                a1, s_row1, r1, o1 = edge_setup(x2, y2, x0, y0, cx, cy, fill_rule)
+                a2, s_row2, r2, o2 = edge_setup(x0, y0, x1, y1, cx, cy, fill_rule)
+                fa = np.float64(area)
+                s0, s1, s2 = z0 / fa, z1 / fa, z2 / fa
+                for row in range(row0, row1 + 1):
+                    v0, v1, v2 = r0, r1, r2
+                    for col in range(col0, col1 + 1):
+                        if v0 >= o0 and v1 >= o1 and v2 >= o2:
+                            z = depth_at(v0, v1, v2, s0, s1, s2)
+                            if z < depth[row, col]:
+                                e0, e1, e2 = np.float64(v0), np.float64(v1), np.float64(v2)
+                                w0, w1, w2 = e0 * q0, e1 * q1, e2 * q2
+                                total = (w0 + w1) + w2
+                                depth[row, col] = z
+                                tri_id[row, col] = t
+                                weights[row - row_lo, col - col_lo, 0] = ((w0 * b00 + w1 * b10) + w2 * b20) / total
+                                weights[row - row_lo, col - col_lo, 1] = ((w0 * b01 + w1 * b11) + w2 * b21) / total
+                                weights[row - row_lo, col - col_lo, 2] = ((w0 * b02 + w1 * b12) + w2 * b22) / total
+                        v0 += a0
+                        v1 += a1
+                        v2 += a2
+                    r0 += s_row0
+                    r1 += s_row1
+                    r2 += s_row2
+        # 5. resolve the tile: facing, face-order barycentrics, attributes in canonical order
+        for row in range(row_lo, row_hi + 1):
+            for col in range(col_lo, col_hi + 1):
+                t = tri_id[row, col]
+                if t < 0:
+                    continue
+                c0, c1, c2 = canon[t, 0], canon[t, 1], canon[t, 2]
+                w0 = weights[row - row_lo, col - col_lo, 0]
+                w1 = weights[row - row_lo, col - col_lo, 1]
+                w2 = weights[row - row_lo, col - col_lo, 2]
+                front[row, col] = facing[t]
+                for j in range(2):
+                    v = faces[t, j + 1]
+                    bary[row, col, j] = np.float32(w0 if v == c0 else (w1 if v == c1 else w2))
+                for a in range(n_attr):
+                    attr_out[row, col, a] = np.float32((w0 * np.float64(attributes[c0, a])
+                                                        + w1 * np.float64(attributes[c1, a]))
+                                                       + w2 * np.float64(attributes[c2, a]))

@@ -1,0 +1,97 @@
+"""Numba kernels of the global pass: position reconstruction, noise texture, light loop.
+
+Contract: :mod:`hybridocc.shading` and docs/spec.md ("Global pass").  Per pixel, the lights
+of a batch are visited in index order and added into float64 accumulators, so the sums do not
+depend on the batch size or the thread count (rows are the only parallel axis).
+"""
+import numpy as np
+from numba import prange
+
+from .._jit import hash_unit, ngjit, ngjit_parallel
+from ._ssao_kernels import view_position
+
+HALF_TEXEL_DIAGONAL = 0.5 * np.sqrt(2.0)  # farthest a point lies from its texel's centre, in texels
+
+
+@ngjit_parallel
+def reconstruct_world(depth, near, far, p00, p11, view_to_world, out):
+    """World position of every pixel centre from its NDC depth: out (H, W, 3) float32.
+
+    The view-space point is the local pass's reconstruction (:func:`view_position`: linear
+    depth d, then x = x_ndc d / P00, y = y_ndc d / P11, z = -d), taken to world space by the
+    (3, 4) camera-to-world matrix, float64, sums left to right.
+    """
+    height, width = depth.shape
+    m = view_to_world
+    for row in prange(height):
+        for col in range(width):
+            x, y, z = view_position(row, col, depth[row, col], width, height, p00, p11, near, far)
+            for k in range(3):
+                out[row, col, k] = np.float32(((m[k, 0] * x + m[k, 1] * y) + m[k, 2] * z) + m[k, 3])
+
+
+@ngjit
+def fill_noise_texture(seed, out):
+    """out (S, S, 2) float32: points uniform in the unit disk, by rejection from the hash.
+
+    Texel t = row * S + col tries attempts a = 0, 1, ...: (x, y) = 2 (hash_unit(seed, t, a, k)) - 1
+    for k = 0, 1, accepted when x^2 + y^2 < 1.
+    """
+    size = out.shape[0]
+    for t in range(size * size):
+        attempt = 0
+        while True:
+            x = 2.0 * hash_unit(seed, t, attempt, 0) - 1.0
+            y = 2.0 * hash_unit(seed, t, attempt, 1) - 1.0
+            attempt += 1
+            if x * x + y * y < 1.0:
+                break
+        out[t // size, t % size, 0] = np.float32(x)
+        out[t // size, t % size, 1] = np.float32(y)
+
+
+@ngjit_parallel
+def accumulate_lights(position, normal, covered, directions, irradiance, weight, matrices, maps,
+                      noise, shifts, noise_radius, bias_texels, texel_size, depth_range,
+                      acc_rgb, acc_weight, acc_visible):
+    """Add one batch of B lights into the accumulators, each pixel's lights in index order.
+
+    position, normal (H, W, 3) float32 world space, the normal turned towards the camera;
+    covered (H, W) bool;
+    directions, irradiance (B, 3) float64; weight (B,) float64 luminance of irradiance;
+    matrices (B, 3, 4) float64; maps (B, R, R) float32; noise (S, S, 2) float32; shifts (B, 2)
+    int64 noise-tile offsets per light (row, col); texel_size, depth_range (B,) float64.
+    acc_rgb (H, W, 3), acc_weight, acc_visible (H, W) float64 are updated in place.
+    """
+    height, width = covered.shape
+    n_lights, res = maps.shape[0], maps.shape[1]
+    size = noise.shape[0]
+    for row in prange(height):
+        for b in range(n_lights):
+            m = matrices[b]
+            for col in range(width):
+                if not covered[row, col]:
+                    continue
+                px, py, pz = np.float64(position[row, col, 0]), np.float64(position[row, col, 1]), np.float64(position[row, col, 2])
+                nx, ny, nz = np.float64(normal[row, col, 0]), np.float64(normal[row, col, 1]), np.float64(normal[row, col, 2])
+                cos_l = (nx * directions[b, 0] + ny * directions[b, 1]) + nz * directions[b, 2]
+                if cos_l <= 0.0:
+                    continue
+                xs = ((m[0, 0] * px + m[0, 1] * py) + m[0, 2] * pz) + m[0, 3]
+                ys = ((m[1, 0] * px + m[1, 1] * py) + m[1, 2] * pz) + m[1, 3]
+                zs = ((m[2, 0] * px + m[2, 1] * py) + m[2, 2] * pz) + m[2, 3]
+                nr, nc = (row + shifts[b, 0]) % size, (col + shifts[b, 1]) % size
+                tx = np.int64(np.floor(xs + noise_radius * np.float64(noise[nr, nc, 0])))
+                ty = np.int64(np.floor(ys + noise_radius * np.float64(noise[nr, nc, 1])))
+                visible = 1.0
+                if 0 <= tx < res and 0 <= ty < res:
+                    # the test sits behind the occluder (paper, Fig. 1): a constant part, plus the
+                    # depth a plane at this slope gains over the half texel diagonal and the noise
+                    tan_l = np.sqrt(1.0 - cos_l * cos_l) / cos_l
+                    bias = texel_size[b] * (bias_texels + (HALF_TEXEL_DIAGONAL + noise_radius) * tan_l) / depth_range[b]
+                    if zs - bias > np.float64(maps[b, ty, tx]):
+                        visible = 0.0
+                for k in range(3):
+                    acc_rgb[row, col, k] += irradiance[b, k] * cos_l * visible
+                acc_weight[row, col] += weight[b] * cos_l
+                acc_visible[row, col] += weight[b] * cos_l * visible

@@ -1,0 +1,138 @@
+"""Orthographic shadow maps, one per directional light, generated in batches.
+
+Light frame (docs/spec.md, "Shadow maps").  For a light direction d (unit, pointing towards
+the light) the frame's axes are the branchless orthonormal basis of Duff et al. (2017)::
+
+    s = copysign(1, d_z), a = -1 / (s + d_z), b = d_x d_y a
+    e1 = (1 + s d_x^2 a, s b, -s d_x),  e2 = (b, s + d_y^2 a, -d_y)
+
+and the light-space coordinates of a world point p are u = e1.p, v = e2.p, t = -d.p (t grows
+away from the light); (e1, e2, d) is right-handed, like a camera's (right, up, back) looking
+along -d.  The frame is fitted to the scene's bounding box: the eight corners'
+(u, v, t) give a square window of side ``size`` = (1 + 2 margin) max(u range, v range) around
+the centre of the (u, v) ranges, and a depth range [t0, t1] widened by ``margin`` of its length
+on both sides.  The map matrix M (3 x 4, float64) takes p to
+
+    x_texel = (u - u0) R / size,  y_texel = (v - v0) R / size,  depth = (t - t0) / (t1 - t0)
+
+so texel (row, col) = (floor(y_texel), floor(x_texel)) covers R x R texels over the window; the
+map stores float32 depth in [0, 1], cleared to 1.  The maps are rasterized by the same core as
+the G-buffer (8 subpixel bits, top-left rule, depth LESS); no clipping is needed because the
+window contains the whole scene.
+
+Streaming: :func:`iter_shadow_batches` yields at most ``batch_size`` maps at a time, so memory
+is ``batch_size x R^2 x 4`` bytes whatever the number of lights.  A map depends only on its
+light, never on the batch it was drawn in.
+"""
+from dataclasses import dataclass
+
+import numpy as np
+
+from .._validate import check_int
+from ..errors import ParameterError
+from . import _raster_kernels as K
+from .raster import fill_rule_code
+
+MAX_SHADOW_RESOLUTION = 8192
+DEFAULT_BATCH_BYTES = 256 * 2**20  # shadow maps held at once
+DEFAULT_BATCH_MAPS = 32  # and at most this many, so progress is reported every 32 lights
+FIT_MARGIN = 0.01
+
+
+@dataclass(frozen=True, eq=False)
+class ShadowFrames:
+    """Fitted light frames: matrices (N, 3, 4) float64, texel_size (N,) and depth_range (N,)
+    float64 in world units, resolution R."""
+
+    matrices: np.ndarray
+    texel_size: np.ndarray
+    depth_range: np.ndarray
+    resolution: int
+
+    def __len__(self):
+        return len(self.matrices)
+
+
+def light_basis(directions):
+    """(N, 3, 3) float64 rows e1, e2, -d of the light frames (see the module docstring)."""
+    d = np.asarray(directions, np.float64)
+    x, y, z = d[:, 0], d[:, 1], d[:, 2]
+    s = np.copysign(1.0, z)
+    a = -1.0 / (s + z)
+    b = x * y * a
+    e1 = np.stack([1.0 + s * x * x * a, s * b, -s * x], axis=1)
+    e2 = np.stack([b, s + y * y * a, -y], axis=1)
+    return np.stack([e1, e2, -d], axis=1)
+
+
+def _project(basis, points):
+    """(N, P, 3): each basis row dotted with each point, summed left to right (no BLAS)."""
+    return ((basis[:, None, :, 0] * points[None, :, None, 0] + basis[:, None, :, 1] * points[None, :, None, 1])
+            + basis[:, None, :, 2] * points[None, :, None, 2])
+
+
+def fit_light_frames(directions, bounds, resolution, *, margin=FIT_MARGIN):
+    """Fit one orthographic shadow frame per light direction to the box ``bounds``.
+
+    Parameters
+    ----------
+    directions : (N, 3) float64 unit vectors towards the lights
+    bounds : (2, 3) scene bounding box
+    resolution : int, shadow-map side R in [1, 8192]
+
+    Returns
+    -------
+    ShadowFrames
+    """
+    resolution = check_resolution(resolution)
+    bounds = np.asarray(bounds, np.float64)
+    basis = light_basis(directions)
+    corners = np.array([[bounds[i, 0], bounds[j, 1], bounds[k, 2]] for i in (0, 1) for j in (0, 1) for k in (0, 1)])
+    local = _project(basis, corners)  # (N, 8, 3)
+    lo, hi = local.min(axis=1), local.max(axis=1)
+    extent = max(float(np.abs(bounds).max()), 1e-12) * 1e-6  # keeps flat scenes non-degenerate
+    size = (1.0 + 2.0 * margin) * np.maximum(np.maximum(hi[:, 0] - lo[:, 0], hi[:, 1] - lo[:, 1]), extent)
+    u0 = 0.5 * (lo[:, 0] + hi[:, 0]) - 0.5 * size
+    v0 = 0.5 * (lo[:, 1] + hi[:, 1]) - 0.5 * size
+    depth_range = np.maximum(hi[:, 2] - lo[:, 2], extent) * (1.0 + 2.0 * margin)
+    t0 = lo[:, 2] - margin * (depth_range / (1.0 + 2.0 * margin))
+    scale = resolution / size
+    m = np.zeros((len(basis), 3, 4))
+    m[:, 0, :3] = basis[:, 0] * scale[:, None]
+    m[:, 0, 3] = -u0 * scale
+    m[:, 1, :3] = basis[:, 1] * scale[:, None]
+    m[:, 1, 3] = -v0 * scale
+    m[:, 2, :3] = basis[:, 2] / depth_range[:, None]
+    m[:, 2, 3] = -t0 / depth_range
+    return ShadowFrames(np.ascontiguousarray(m), size / resolution, depth_range, resolution)
+
+
+def check_resolution(resolution):
+    return check_int("shadow resolution", resolution, 1, MAX_SHADOW_RESOLUTION)
+
+
+def default_batch_size(resolution, n_lights, *, budget_bytes=DEFAULT_BATCH_BYTES, max_maps=DEFAULT_BATCH_MAPS):
+    """How many R x R float32 maps to hold at once: as many as fit in ``budget_bytes``, at
+    least 1, at most ``max_maps`` and ``n_lights``."""
+    return int(max(1, min(n_lights, max_maps, budget_bytes // (4 * resolution * resolution))))
+
+
+def render_shadow_maps(scene, frames, indices=None, *, fill_rule="top-left"):
+    """Rasterize the shadow maps of the lights ``indices`` (default: all); (B, R, R) float32."""
+    indices = np.arange(len(frames)) if indices is None else np.asarray(indices, np.int64)
+    if indices.size and (indices.min() < 0 or indices.max() >= len(frames)):
+        raise ParameterError(f"shadow-map indices must lie in [0, {len(frames) - 1}]")
+    r = frames.resolution
+    maps = np.ones((len(indices), r, r), np.float32)
+    K.rasterize_depth_maps(scene.vertices, scene.faces, np.ascontiguousarray(frames.matrices[indices]),
+                           fill_rule_code(fill_rule), maps)
+    return maps
+
+
+def iter_shadow_batches(scene, frames, batch_size, *, fill_rule="top-left"):
+    """Yield ``(start, maps)`` with maps (B, R, R) float32 for lights start .. start+B-1."""
+    if int(batch_size) != batch_size or batch_size < 1:
+        raise ParameterError(f"shadow batch size must be a positive integer, got {batch_size}")
+    for start in range(0, len(frames), int(batch_size)):
+        stop = min(start + int(batch_size), len(frames))
+        yield start, render_shadow_maps(scene, frames, np.arange(start, stop), fill_rule=fill_rule)
