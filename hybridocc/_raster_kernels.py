@@ -21,7 +21,9 @@ written from that text alone) reproduces the bits.  In short:
 import numpy as np
 from numba import prange
 
-from ._jit import ngjit, ngjit_parallel
+import numba as nb
+
+from ._jit import JIT_OPTIONS, ngjit, ngjit_parallel
 
 SUBPIXEL_BITS = 8
 SUBPIXELS = 1 << SUBPIXEL_BITS  # 256 steps per pixel
@@ -164,112 +166,181 @@ def depth_at(v0, v1, v2, s0, s1, s2):
     return np.float32((np.float64(v0) * s0 + np.float64(v1) * s1) + np.float64(v2) * s2)
 
 
+#: the snapped x of a vertex beyond the guard band (no valid vertex reaches it)
+INVALID_SNAP = np.int32(-(1 << 30))
+
+
+@ngjit
+def drawable_triangles(vertices, faces):
+    """The canonical corners (T, 3) int32 of the faces that may draw (no two corners at one
+    world position), in face order: the per-frame part of the shadow maps, shared by every
+    light and every batch (a depth map does not depend on drawing order, section 10)."""
+    nf = faces.shape[0]
+    canon = np.empty((nf, 3), np.int32)
+    odd = np.empty(nf, np.bool_)
+    canonical_faces(vertices, faces, canon, odd)
+    count = 0
+    for t in range(nf):
+        count += canon[t, 0] >= 0
+    tri = np.empty((count, 3), np.int32)
+    k = 0
+    for t in range(nf):
+        if canon[t, 0] >= 0:
+            tri[k, 0], tri[k, 1], tri[k, 2] = canon[t, 0], canon[t, 1], canon[t, 2]
+            k += 1
+    return tri
+
+
+@ngjit
+def light_vertices(vertices, matrices, b, limit, xy, sz):
+    """Transform and snap every vertex for light b: xy (V, 2) int32 snapped texel position
+    (|X|, |Y| <= 256 x 64 x 8192 = 2^27 fit in int32), sz (V,) float64 depth.  A vertex outside
+    the guard |x|, |y| <= limit (or NaN) gets X = INVALID_SNAP; returns whether all are inside."""
+    m00, m01, m02, m03 = matrices[b, 0, 0], matrices[b, 0, 1], matrices[b, 0, 2], matrices[b, 0, 3]
+    m10, m11, m12, m13 = matrices[b, 1, 0], matrices[b, 1, 1], matrices[b, 1, 2], matrices[b, 1, 3]
+    m20, m21, m22, m23 = matrices[b, 2, 0], matrices[b, 2, 1], matrices[b, 2, 2], matrices[b, 2, 3]
+    all_valid = True
+    for i in range(vertices.shape[0]):  # snap once per vertex: shared edges stay identical
+        x, y, z = np.float64(vertices[i, 0]), np.float64(vertices[i, 1]), np.float64(vertices[i, 2])
+        tx = affine(m00, m01, m02, m03, x, y, z)
+        ty = affine(m10, m11, m12, m13, x, y, z)
+        sz[i] = affine(m20, m21, m22, m23, x, y, z)
+        ok = (abs(tx) <= limit) & (abs(ty) <= limit)  # False for nan too
+        all_valid &= ok
+        xy[i, 0] = np.int32(snap(tx)) if ok else INVALID_SNAP
+        xy[i, 1] = np.int32(snap(ty)) if ok else 0
+    return all_valid
+
+
+#: how far :func:`draw_depth_map` goes (the benchmark's phase profile stops it early)
+PHASE_TRANSFORM = 0  # vertices transformed and snapped, no triangle visited
+PHASE_SPAN = 1  # corners gathered, column span found
+PHASE_SETUP = 2  # + rows, area, edge functions and depth slopes
+PHASE_COVERAGE = 3  # + the coverage test of every candidate texel (nothing written)
+PHASE_FULL = 4  # + depth computed and written: the real thing
+
+
+@nb.njit(inline="always", **JIT_OPTIONS)
+def draw_depth_map(tri, xy, sz, all_valid, fill_rule, depth, phase):
+    """Draw the triangles tri (T, 3) (canonical corners) of one light into depth (R, R), given
+    its snapped vertices (:func:`light_vertices`); ``phase`` < PHASE_FULL stops each triangle
+    after that phase and returns a checksum instead (for the profile only).
+
+    Coverage is the exact test of section 5 with one branch per texel instead of three: a
+    centre is inside when no ``E_k - bias_k`` is negative, i.e. when the sign bit of
+    ``(E_0 - bias_0) | (E_1 - bias_1) | (E_2 - bias_2)`` is clear.  The triangle loop
+    is written out here (no call, no array argument per triangle: this loop is the hot spot
+    of a frame).  Wide boxes (long slivers seen by grazing lights) are walked per row only on
+    the columns that :func:`span_bound` leaves; the same exact test decides every texel.
+    """
+    last_row, last_col = depth.shape[0] - 1, depth.shape[1] - 1
+    check = np.int64(0)
+    for t in range(tri.shape[0]):
+        c0, c1, c2 = tri[t, 0], tri[t, 1], tri[t, 2]
+        x0, y0 = np.int64(xy[c0, 0]), np.int64(xy[c0, 1])
+        x1, y1 = np.int64(xy[c1, 0]), np.int64(xy[c1, 1])
+        x2, y2 = np.int64(xy[c2, 0]), np.int64(xy[c2, 1])
+        if not all_valid and (x0 == INVALID_SNAP or x1 == INVALID_SNAP or x2 == INVALID_SNAP):
+            continue
+        col0, col1 = pixel_span(min(x0, x1, x2), max(x0, x1, x2), 0, last_col)
+        if phase == PHASE_SPAN:
+            check += col1 - col0
+            continue
+        if col0 > col1:
+            continue  # no texel centre column inside the bounding box
+        row0, row1 = pixel_span(min(y0, y1, y2), max(y0, y1, y2), 0, last_row)
+        if row0 > row1:
+            continue
+        area = (x1 - x0) * (y2 - y0) - (y1 - y0) * (x2 - x0)
+        if area == 0:
+            continue  # zero-area (including collinear after snapping): covers nothing
+        z0, z1, z2 = sz[c0], sz[c1], sz[c2]
+        neg = area < 0  # orient so that the area is positive: swap corners 1 and 2
+        x1, x2 = (x2, x1) if neg else (x1, x2)
+        y1, y2 = (y2, y1) if neg else (y1, y2)
+        z1, z2 = (z2, z1) if neg else (z1, z2)
+        area = -area if neg else area
+        cx = np.int64(col0) * SUBPIXELS + HALF_PIXEL  # first texel centre, fixed point
+        cy = np.int64(row0) * SUBPIXELS + HALF_PIXEL
+        a0, b0, r0, o0 = edge_setup(x1, y1, x2, y2, cx, cy, fill_rule)  # opposite corner 0
+        a1, b1, r1, o1 = edge_setup(x2, y2, x0, y0, cx, cy, fill_rule)
+        a2, b2, r2, o2 = edge_setup(x0, y0, x1, y1, cx, cy, fill_rule)
+        fa = np.float64(area)
+        s0, s1, s2 = z0 / fa, z1 / fa, z2 / fa
+        if phase == PHASE_SETUP:
+            check += (r0 + r1 + r2) + np.int64(s0 + s1 + s2)
+            continue
+        if col1 - col0 < SPAN_MIN_WIDTH:  # narrow: test every texel of the box
+            for row in range(row0, row1 + 1):
+                v0, v1, v2 = r0, r1, r2
+                for col in range(col0, col1 + 1):
+                    if ((v0 - o0) | (v1 - o1) | (v2 - o2)) >= 0:  # inside all three edges
+                        if phase == PHASE_COVERAGE:
+                            check += 1
+                        else:
+                            z = depth_at(v0, v1, v2, s0, s1, s2)
+                            if z < depth[row, col]:
+                                depth[row, col] = z
+                    v0 += a0
+                    v1 += a1
+                    v2 += a2
+                r0 += b0
+                r1 += b1
+                r2 += b2
+        else:  # wide: per row, only the columns that may pass
+            i0 = 1.0 / np.float64(a0) if a0 != 0 else 0.0
+            i1 = 1.0 / np.float64(a1) if a1 != 0 else 0.0
+            i2 = 1.0 / np.float64(a2) if a2 != 0 else 0.0
+            for row in range(row0, row1 + 1):
+                lo, hi = span_bound(r0, a0, o0, i0, col0, col0, col1)
+                lo, hi = span_bound(r1, a1, o1, i1, col0, lo, hi)
+                lo, hi = span_bound(r2, a2, o2, i2, col0, lo, hi)
+                if lo <= hi:
+                    d = lo - col0
+                    v0, v1, v2 = r0 + a0 * d, r1 + a1 * d, r2 + a2 * d
+                    for col in range(lo, hi + 1):
+                        if ((v0 - o0) | (v1 - o1) | (v2 - o2)) >= 0:
+                            if phase == PHASE_COVERAGE:
+                                check += 1
+                            else:
+                                z = depth_at(v0, v1, v2, s0, s1, s2)
+                                if z < depth[row, col]:
+                                    depth[row, col] = z
+                        v0 += a0
+                        v1 += a1
+                        v2 += a2
+                r0 += b0
+                r1 += b1
+                r2 += b2
+    return check
+
+
 @ngjit_parallel
+def draw_depth_maps(vertices, tri, matrices, fill_rule, maps, phase, checks):
+    """Orthographic depth maps of the drawable triangles tri (:func:`drawable_triangles`), one
+    per light, lights in parallel (each map drawn serially); see :func:`rasterize_depth_maps`.
+    checks (B,) int64 receives the per-map checksum of a profile phase (0 for PHASE_FULL)."""
+    nv = vertices.shape[0]
+    limit = GUARD_BAND * maps.shape[1]
+    for b in prange(maps.shape[0]):
+        xy = np.empty((nv, 2), np.int32)
+        sz = np.empty(nv)
+        all_valid = light_vertices(vertices, matrices, b, limit, xy, sz)
+        checks[b] = draw_depth_map(tri, xy, sz, all_valid, fill_rule, maps[b], phase) if phase != PHASE_TRANSFORM else xy[0, 0]
+
+
 def rasterize_depth_maps(vertices, faces, matrices, fill_rule, maps):
     """Orthographic depth maps, one per light, lights in parallel (each map drawn serially).
 
     vertices (V, 3) float32, faces (F, 3) int32, matrices (B, 3, 4) float64 world ->
     (x_texel, y_texel, depth); maps (B, R, R) float32 cleared to 1 by the caller.  No clipping:
     a triangle with a corner outside |x|, |y| <= 64 R (never, for frames fitted to the scene)
-    is dropped, which keeps every edge function inside int64.
-
-    The triangle loop is written out here rather than in a helper (no call, no array argument
-    per triangle: this loop is the hot spot of a frame).  Narrow bounding boxes are tested
-    texel by texel, wide ones (long slivers seen by grazing lights) only on the columns that
-    :func:`span_bound` leaves per row; the same exact test decides every texel either way.
+    is dropped, which keeps every edge function inside int64.  (Callers drawing several
+    batches of one scene call :func:`drawable_triangles` once and :func:`draw_depth_maps`
+    per batch.)
     """
-    nv, nf = vertices.shape[0], faces.shape[0]
-    canon = np.empty((nf, 3), np.int32)
-    odd = np.empty(nf, np.bool_)
-    canonical_faces(vertices, faces, canon, odd)
-    limit = GUARD_BAND * maps.shape[1]
-    for b in prange(maps.shape[0]):
-        m00, m01, m02, m03 = matrices[b, 0, 0], matrices[b, 0, 1], matrices[b, 0, 2], matrices[b, 0, 3]
-        m10, m11, m12, m13 = matrices[b, 1, 0], matrices[b, 1, 1], matrices[b, 1, 2], matrices[b, 1, 3]
-        m20, m21, m22, m23 = matrices[b, 2, 0], matrices[b, 2, 1], matrices[b, 2, 2], matrices[b, 2, 3]
-        sx = np.empty(nv, np.int64)
-        sy = np.empty(nv, np.int64)
-        sz = np.empty(nv)
-        valid = np.empty(nv, np.bool_)
-        all_valid = True
-        for i in range(nv):  # snap once per vertex: shared edges stay identical
-            x, y, z = np.float64(vertices[i, 0]), np.float64(vertices[i, 1]), np.float64(vertices[i, 2])
-            tx = affine(m00, m01, m02, m03, x, y, z)
-            ty = affine(m10, m11, m12, m13, x, y, z)
-            sz[i] = affine(m20, m21, m22, m23, x, y, z)
-            ok = abs(tx) <= limit and abs(ty) <= limit  # False for nan too
-            valid[i] = ok
-            all_valid = all_valid and ok
-            sx[i] = snap(tx) if ok else 0
-            sy[i] = snap(ty) if ok else 0
-        depth = maps[b]
-        last_row, last_col = depth.shape[0] - 1, depth.shape[1] - 1
-        for t in range(nf):
-            c0 = canon[t, 0]
-            if c0 < 0:
-                continue  # coincident corners
-            c1, c2 = canon[t, 1], canon[t, 2]
-            if not all_valid and not (valid[c0] and valid[c1] and valid[c2]):
-                continue
-            x0, y0, x1, y1, x2, y2 = sx[c0], sy[c0], sx[c1], sy[c1], sx[c2], sy[c2]
-            col0, col1 = pixel_span(min(x0, x1, x2), max(x0, x1, x2), 0, last_col)
-            if col0 > col1:
-                continue  # no texel centre column inside the bounding box
-            row0, row1 = pixel_span(min(y0, y1, y2), max(y0, y1, y2), 0, last_row)
-            if row0 > row1:
-                continue
-            area = (x1 - x0) * (y2 - y0) - (y1 - y0) * (x2 - x0)
-            if area == 0:
-                continue  # zero-area (including collinear after snapping): covers nothing
-            z0, z1, z2 = sz[c0], sz[c1], sz[c2]
-            neg = area < 0  # orient so that the area is positive: swap corners 1 and 2
-            x1, x2 = (x2, x1) if neg else (x1, x2)
-            y1, y2 = (y2, y1) if neg else (y1, y2)
-            z1, z2 = (z2, z1) if neg else (z1, z2)
-            area = -area if neg else area
-            cx = np.int64(col0) * SUBPIXELS + HALF_PIXEL  # first texel centre, fixed point
-            cy = np.int64(row0) * SUBPIXELS + HALF_PIXEL
-            a0, b0, r0, o0 = edge_setup(x1, y1, x2, y2, cx, cy, fill_rule)  # opposite corner 0
-            a1, b1, r1, o1 = edge_setup(x2, y2, x0, y0, cx, cy, fill_rule)
-            a2, b2, r2, o2 = edge_setup(x0, y0, x1, y1, cx, cy, fill_rule)
-            fa = np.float64(area)
-            s0, s1, s2 = z0 / fa, z1 / fa, z2 / fa
-            if col1 - col0 < SPAN_MIN_WIDTH:  # narrow: test every texel of the box
-                for row in range(row0, row1 + 1):
-                    v0, v1, v2 = r0, r1, r2
-                    for col in range(col0, col1 + 1):
-                        if v0 >= o0 and v1 >= o1 and v2 >= o2:
-                            z = depth_at(v0, v1, v2, s0, s1, s2)
-                            if z < depth[row, col]:
-                                depth[row, col] = z
-                        v0 += a0
-                        v1 += a1
-                        v2 += a2
-                    r0 += b0
-                    r1 += b1
-                    r2 += b2
-            else:  # wide: per row, only the columns that may pass
-                i0 = 1.0 / np.float64(a0) if a0 != 0 else 0.0
-                i1 = 1.0 / np.float64(a1) if a1 != 0 else 0.0
-                i2 = 1.0 / np.float64(a2) if a2 != 0 else 0.0
-                for row in range(row0, row1 + 1):
-                    lo, hi = span_bound(r0, a0, o0, i0, col0, col0, col1)
-                    lo, hi = span_bound(r1, a1, o1, i1, col0, lo, hi)
-                    lo, hi = span_bound(r2, a2, o2, i2, col0, lo, hi)
-                    if lo <= hi:
-                        d = lo - col0
-                        v0, v1, v2 = r0 + a0 * d, r1 + a1 * d, r2 + a2 * d
-                        for col in range(lo, hi + 1):
-                            if v0 >= o0 and v1 >= o1 and v2 >= o2:
-                                z = depth_at(v0, v1, v2, s0, s1, s2)
-                                if z < depth[row, col]:
-                                    depth[row, col] = z
-                            v0 += a0
-                            v1 += a1
-                            v2 += a2
-                    r0 += b0
-                    r1 += b1
-                    r2 += b2
+    checks = np.empty(maps.shape[0], np.int64)
+    draw_depth_maps(vertices, drawable_triangles(vertices, faces), matrices, fill_rule, maps, PHASE_FULL, checks)
 
 
 # --------------------------------------------------------------------------- G-buffer

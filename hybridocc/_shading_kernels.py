@@ -66,21 +66,34 @@ def accumulate_lights(position, normal, covered, directions, irradiance, weight,
     height, width = covered.shape
     n_lights, res = maps.shape[0], maps.shape[1]
     size = noise.shape[0]
+    # per light and column: the noise-tile column (col + sc_l) mod S, once per call, not per pixel
+    noise_col = np.empty((n_lights, width), np.int64)
+    for b in range(n_lights):
+        for col in range(width):
+            noise_col[b, col] = (col + shifts[b, 1]) % size
     for row in prange(height):
         for b in range(n_lights):
-            m = matrices[b]
+            # the light's constants in locals: loaded once per row, not once per pixel (the
+            # compiler cannot keep them in registers itself: the accumulators might alias them)
+            m00, m01, m02, m03 = matrices[b, 0, 0], matrices[b, 0, 1], matrices[b, 0, 2], matrices[b, 0, 3]
+            m10, m11, m12, m13 = matrices[b, 1, 0], matrices[b, 1, 1], matrices[b, 1, 2], matrices[b, 1, 3]
+            m20, m21, m22, m23 = matrices[b, 2, 0], matrices[b, 2, 1], matrices[b, 2, 2], matrices[b, 2, 3]
+            dx, dy, dz = directions[b, 0], directions[b, 1], directions[b, 2]
+            e0, e1, e2 = irradiance[b, 0], irradiance[b, 1], irradiance[b, 2]
+            w_b = weight[b]
+            nr = (row + shifts[b, 0]) % size
             for col in range(width):
                 if not covered[row, col]:
                     continue
                 px, py, pz = np.float64(position[row, col, 0]), np.float64(position[row, col, 1]), np.float64(position[row, col, 2])
                 nx, ny, nz = np.float64(normal[row, col, 0]), np.float64(normal[row, col, 1]), np.float64(normal[row, col, 2])
-                cos_l = (nx * directions[b, 0] + ny * directions[b, 1]) + nz * directions[b, 2]
+                cos_l = (nx * dx + ny * dy) + nz * dz
                 if cos_l <= 0.0:
                     continue
-                xs = ((m[0, 0] * px + m[0, 1] * py) + m[0, 2] * pz) + m[0, 3]
-                ys = ((m[1, 0] * px + m[1, 1] * py) + m[1, 2] * pz) + m[1, 3]
-                zs = ((m[2, 0] * px + m[2, 1] * py) + m[2, 2] * pz) + m[2, 3]
-                nr, nc = (row + shifts[b, 0]) % size, (col + shifts[b, 1]) % size
+                xs = ((m00 * px + m01 * py) + m02 * pz) + m03
+                ys = ((m10 * px + m11 * py) + m12 * pz) + m13
+                zs = ((m20 * px + m21 * py) + m22 * pz) + m23
+                nc = noise_col[b, col]
                 tx = np.int64(np.floor(xs + noise_radius * np.float64(noise[nr, nc, 0])))
                 ty = np.int64(np.floor(ys + noise_radius * np.float64(noise[nr, nc, 1])))
                 visible = 1.0
@@ -91,7 +104,8 @@ def accumulate_lights(position, normal, covered, directions, irradiance, weight,
                     bias = texel_size[b] * (bias_texels + (HALF_TEXEL_DIAGONAL + noise_radius) * tan_l) / depth_range[b]
                     if zs - bias > np.float64(maps[b, ty, tx]):
                         visible = 0.0
-                for k in range(3):
-                    acc_rgb[row, col, k] += irradiance[b, k] * cos_l * visible
-                acc_weight[row, col] += weight[b] * cos_l
-                acc_visible[row, col] += weight[b] * cos_l * visible
+                acc_rgb[row, col, 0] += e0 * cos_l * visible
+                acc_rgb[row, col, 1] += e1 * cos_l * visible
+                acc_rgb[row, col, 2] += e2 * cos_l * visible
+                acc_weight[row, col] += w_b * cos_l
+                acc_visible[row, col] += w_b * cos_l * visible

@@ -123,10 +123,16 @@ def render_shadow_maps(scene, frames, indices=None, *, fill_rule="top-left"):
     indices = np.arange(len(frames)) if indices is None else np.asarray(indices, np.int64)
     if indices.size and (indices.min() < 0 or indices.max() >= len(frames)):
         raise ParameterError(f"shadow-map indices must lie in [0, {len(frames) - 1}]")
+    return _draw(scene, K.drawable_triangles(scene.vertices, scene.faces), frames, indices, fill_rule_code(fill_rule))
+
+
+def _draw(scene, triangles, frames, indices, fill_code):
+    """The maps of lights ``indices`` from the scene's drawable triangles (computed once per frame)."""
     r = frames.resolution
     maps = np.ones((len(indices), r, r), np.float32)
-    K.rasterize_depth_maps(scene.vertices, scene.faces, np.ascontiguousarray(frames.matrices[indices]),
-                           fill_rule_code(fill_rule), maps)
+    checks = np.empty(len(indices), np.int64)
+    K.draw_depth_maps(scene.vertices, triangles, np.ascontiguousarray(frames.matrices[indices]), fill_code, maps,
+                      K.PHASE_FULL, checks)
     return maps
 
 
@@ -134,6 +140,8 @@ def iter_shadow_batches(scene, frames, batch_size, *, fill_rule="top-left"):
     """Yield ``(start, maps)`` with maps (B, R, R) float32 for lights start .. start+B-1."""
     if int(batch_size) != batch_size or batch_size < 1:
         raise ParameterError(f"shadow batch size must be a positive integer, got {batch_size}")
+    fill_code = fill_rule_code(fill_rule)
+    triangles = K.drawable_triangles(scene.vertices, scene.faces)  # shared by every batch
     for start in range(0, len(frames), int(batch_size)):
         stop = min(start + int(batch_size), len(frames))
-        yield start, render_shadow_maps(scene, frames, np.arange(start, stop), fill_rule=fill_rule)
+        yield start, _draw(scene, triangles, frames, np.arange(start, stop), fill_code)
