@@ -1,0 +1,133 @@
+"""Profile of a frame: per-stage times, and inside the shadow-map pass, where the time goes.
+
+Stages: the ``timings`` of :func:`hybridocc.render` (default scene, 640 x 480, 16 SSAO
+samples, ``--lights`` lights, ``--resolution``^2 maps), fastest of ``--repeats`` frames.
+
+Shadow-map pass: the shadow kernel run with its ``phase`` argument stopping every triangle
+after one phase (hybridocc._raster_kernels.PHASE_*), on the same batches as a frame:
+
+* transform: every vertex transformed and snapped per light, no triangle visited;
+* span: + each triangle's corners gathered, its column span found;
+* set-up: + rows, rejection, area, edge functions and depth slopes;
+* coverage: + the exact coverage test of every candidate texel (counted, nothing written);
+* full: + depth computed and written (the real kernel).
+
+The phases run interleaved (transform, span, ..., full, transform, ...) and each keeps its
+fastest repeat, so a load that changes during the run disturbs them alike; the load average
+is recorded.  Writes ``benchmarks/results/profile.md`` and ``profile.json``.
+
+    python benchmarks/profile_shadow.py [--lights 128] [--resolution 512] [--repeats 5]
+"""
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+RESULTS = Path(__file__).resolve().parent / "results"
+STAGES = ("load", "lights", "gbuffer", "global.shadow_maps", "global.shadow_lookup", "local", "combine")
+
+
+def stage_times(lights, resolution, repeats):
+    import hybridocc as ho
+
+    scene = ho.default_scene()
+    ho.render(scene, lights=4, shadow_resolution=64)  # JIT warm-up
+    best = None
+    for _ in range(repeats):
+        timings = ho.render(scene, lights=lights, shadow_resolution=resolution).timings
+        if best is None or sum(timings[s] for s in STAGES) < sum(best[s] for s in STAGES):
+            best = timings
+    return {s: best[s] for s in STAGES}
+
+
+def shadow_phases(lights, resolution, repeats):
+    import hybridocc as ho
+    from hybridocc import _raster_kernels as K
+    from hybridocc.shadow import default_batch_size, fit_light_frames
+
+    scene = ho.default_scene()
+    frames = fit_light_frames(ho.sample_probe(ho.default_probe(), lights).directions, scene.bounds, resolution)
+    batch = default_batch_size(resolution, lights)
+    start = time.perf_counter()
+    tri = K.drawable_triangles(scene.vertices, scene.faces)
+    per_frame = time.perf_counter() - start
+    phases = {"transform": K.PHASE_TRANSFORM, "span": K.PHASE_SPAN, "set-up": K.PHASE_SETUP,
+              "coverage": K.PHASE_COVERAGE, "full": K.PHASE_FULL}
+    matrices = [np.ascontiguousarray(frames.matrices[s:s + batch]) for s in range(0, lights, batch)]
+    maps = np.ones((batch, resolution, resolution), np.float32)
+    checks = np.empty(batch, np.int64)
+    best = {}
+    for repeat in range(repeats + 1):  # the first round compiles / loads the cache
+        for name, phase in phases.items():
+            elapsed = 0.0
+            for m in matrices:
+                maps[:] = 1.0
+                start = time.perf_counter()
+                K.draw_depth_maps(scene.vertices, tri, m, K.FILL_TOP_LEFT, maps[:len(m)], phase, checks[:len(m)])
+                elapsed += time.perf_counter() - start
+            if repeat:
+                best[name] = min(best.get(name, np.inf), elapsed)
+    return per_frame, best, scene.triangle_count
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--lights", type=int, default=128)
+    parser.add_argument("--resolution", type=int, default=512)
+    parser.add_argument("--repeats", type=int, default=5)
+    args = parser.parse_args()
+    load_before = os.getloadavg()[0]
+    stages = stage_times(args.lights, args.resolution, args.repeats)
+    per_frame, phases, triangles = shadow_phases(args.lights, args.resolution, args.repeats)
+    load_after = os.getloadavg()[0]
+    frame = sum(stages.values())
+    lines = [
+        f"# Frame profile: default scene ({triangles} triangles), 640 x 480, {args.lights} lights, "
+        f"{args.resolution}^2 maps, 16 SSAO samples",
+        "",
+        f"`python benchmarks/profile_shadow.py --lights {args.lights} --resolution {args.resolution} "
+        f"--repeats {args.repeats}`; {os.cpu_count()} CPUs; load average {load_before:.2f} before, "
+        f"{load_after:.2f} after (the machine may be shared: times are the fastest repeat).",
+        "",
+        "## Stages (fastest frame)",
+        "",
+        "| stage | s | share |",
+        "|---|---|---|",
+    ]
+    lines += [f"| {s} | {t:.3f} | {t / frame:.0%} |" for s, t in stages.items()]
+    lines += [f"| **frame** | **{frame:.3f}** | |", ""]
+    lines += [
+        "## Inside the shadow-map pass",
+        "",
+        "The kernel stopped after each phase (cumulative time; the increment is the phase's cost). "
+        f"Per frame, before any light: the drawable-triangle list (canonical corners) {per_frame * 1e3:.1f} ms.",
+        "",
+        "| phase | cumulative s | phase s | share | ns per triangle-light |",
+        "|---|---|---|---|---|",
+    ]
+    previous = 0.0
+    pairs = triangles * args.lights
+    for name, t in phases.items():
+        lines.append(f"| {name} | {t:.3f} | {t - previous:.3f} | {(t - previous) / phases['full']:.0%} | "
+                     f"{(t - previous) / pairs * 1e9 * os.cpu_count():.1f} core-ns |")
+        previous = t
+    lines.append(f"\nShadow pass: {pairs / phases['full'] / 1e6:.1f} M triangles/s.")
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    text = "\n".join(lines) + "\n"
+    notes = Path(__file__).resolve().parent / "profile_notes.md"
+    if notes.exists():
+        text += "\n" + notes.read_text()
+    (RESULTS / "profile.md").write_text(text)
+    (RESULTS / "profile.json").write_text(json.dumps(dict(stages=stages, shadow_phases=phases, per_frame_s=per_frame,
+                                                          load=[load_before, load_after], lights=args.lights,
+                                                          resolution=args.resolution), indent=2) + "\n")
+    print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
