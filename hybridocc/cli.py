@@ -7,6 +7,7 @@
 * ``hybridocc compare REF CANDIDATE`` compares two renders (exit 0 pass, 1 fail, 2 bad input).
 * ``hybridocc animate [SCENE ...] --frames N`` renders an animation (docs/animation.md).
 * ``hybridocc truth [SCENE]`` renders the ray-cast ground truth (docs/truth.md).
+* ``hybridocc sweep SPEC --out STORE`` renders a sweep into a store, on Dask (docs/sweep.md).
 
 Bad input prints one line, ``hybridocc: error: ...``, and exits with status 2; nothing is
 written.
@@ -19,6 +20,7 @@ from .compare import add_compare_parser, run_compare
 from .errors import HybridoccError
 from .export import add_export_parser, run_export
 from .pipeline import RenderSettings
+from .sweep_cli import add_sweep_parser, run_sweep
 from .truth import add_truth_parser, run_truth
 
 _DEFAULTS = RenderSettings()
@@ -91,6 +93,7 @@ def build_parser():
     add_compare_parser(commands)
     add_animate_parser(commands)
     add_truth_parser(commands)
+    add_sweep_parser(commands)
     return parser
 
 
@@ -158,6 +161,8 @@ def main(argv=None):
             return run_animate(args)
         if args.command == "truth":
             return run_truth(args)
+        if args.command == "sweep":
+            return run_sweep(args)
     except HybridoccError as exc:
         print(f"hybridocc: error: {exc}", file=sys.stderr)
         return 2

@@ -1,0 +1,473 @@
+"""A content-addressed store of reference renders, truths and exports (docs/sweep.md).
+
+Layout of a store directory ``STORE``::
+
+    STORE/store.json                 marker: format, version and a random store id
+    STORE/index.jsonl                one JSON object per line, one line per entry written
+    STORE/entries/<key>/             the usual render / truth / export directory + entry.json
+    STORE/staging/                   entries being written (renamed into entries/ when complete)
+
+* **Key** -- :func:`entry_key`: the SHA-256 (hex) of the canonical JSON (sorted keys, no
+  spaces) of an entry's *inputs*: the method, the settings (performance-only knobs left out),
+  the scene's geometry digest, the probe's radiance digest and layout, the camera, the
+  output-format version and, for exports, the shadow-map selection.  Same inputs, same key,
+  whoever renders it.
+* **Entry** -- the files ``hybridocc render`` / ``truth`` / ``export`` write (through their
+  all-or-nothing writers of :func:`hybridocc.io.atomic_output_dir`) into a staging directory,
+  then ``entry.json`` (key, inputs, parameters, buffer digests, the SHA-256 of every file's
+  bytes, time taken, worker), then one ``os.rename`` of the staging directory onto
+  ``entries/<key>``: an entry appears complete or not at all.
+* **Valid** -- :meth:`Store.check`: ``entry.json`` parses, its inputs hash to the directory's
+  key, and every file it lists exists with the recorded SHA-256.  Anything else is *damaged*.
+* **Index** -- ``index.jsonl``: key, method, parameters, digests, time taken, worker and time
+  written of each entry, appended by the process that runs the sweep; a later line for the same
+  key replaces an earlier one.  It can always be rebuilt from the entries
+  (:meth:`Store.rebuild_index`).
+* **Lookup** -- :meth:`Store.entry` by key (or a unique prefix of at least 8 hex digits),
+  :meth:`Store.find` / :meth:`Store.lookup` by parameters (``scene="default", lights=128``).
+
+Every problem with the caller's input (an unknown key, an ambiguous lookup, a directory that is
+not a store) raises a :class:`~hybridocc.errors.HybridoccError` subclass.
+"""
+import hashlib
+import json
+import os
+import secrets
+import shutil
+import socket
+import time
+from pathlib import Path
+
+from .errors import InputFileError, ParameterError
+
+__all__ = ["STORE_FORMAT", "STORE_FORMAT_VERSION", "ENTRY_NAME", "Store", "StoreEntry", "entry_key",
+           "canonical_json", "file_sha256", "parse_entry_reference", "PARAMETER_ALIASES"]
+
+STORE_FORMAT = "hybridocc-store"
+STORE_FORMAT_VERSION = 1
+MARKER_NAME = "store.json"
+INDEX_NAME = "index.jsonl"
+ENTRIES_DIR = "entries"
+STAGING_DIR = "staging"
+ENTRY_NAME = "entry.json"
+ENTRY_FORMAT = "hybridocc-store-entry"
+MIN_PREFIX = 8
+#: spec axis names accepted in parameter lookups beside the settings field names
+PARAMETER_ALIASES = {"shadow_res": "shadow_resolution"}
+
+
+def canonical_json(obj):
+    """The canonical JSON text of ``obj``: sorted keys, no spaces, no NaN (what keys hash)."""
+    return json.dumps(obj, sort_keys=True, separators=(",", ":"), ensure_ascii=True, allow_nan=False)
+
+
+def entry_key(inputs):
+    """SHA-256 (64 lowercase hex digits) of :func:`canonical_json` of an entry's inputs."""
+    return hashlib.sha256(canonical_json(inputs).encode("ascii")).hexdigest()
+
+
+def file_sha256(path):
+    """SHA-256 of a file's bytes."""
+    h = hashlib.sha256()
+    with open(path, "rb") as handle:
+        for chunk in iter(lambda: handle.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def _is_key(text):
+    return isinstance(text, str) and len(text) == 64 and all(c in "0123456789abcdef" for c in text)
+
+
+def _now_utc():
+    return time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
+
+
+def _pid_alive(pid):
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+class StoreEntry:
+    """One valid entry of a store: ``key``, ``path`` (its directory), ``meta`` (entry.json),
+    ``method``, ``parameters``, ``digests``; ``settings`` and ``outputs`` (the buffers, read on
+    first use) so that it serves wherever an export (:class:`hybridocc.export.Export`) does in
+    :mod:`hybridocc.testing`; ``export`` (the Export of an entry of method ``export``)."""
+
+    def __init__(self, path, meta):
+        self.path = Path(path)
+        self.meta = meta
+        self._outputs = None
+
+    def __repr__(self):
+        return f"StoreEntry({self.key[:16]}, method={self.method!r}, path={str(self.path)!r})"
+
+    @property
+    def key(self):
+        return self.meta["key"]
+
+    @property
+    def method(self):
+        return self.meta["method"]
+
+    @property
+    def parameters(self):
+        return self.meta["parameters"]
+
+    @property
+    def digests(self):
+        return self.meta["digests"]
+
+    @property
+    def manifest(self):
+        from .io import read_json
+
+        return read_json(self.path / "manifest.json")
+
+    @property
+    def settings(self):
+        """The RenderSettings (render, export) or TruthSettings (truth) of the entry."""
+        settings = self.meta["task"]["settings"]
+        if self.method == "truth":
+            from .truth import TruthSettings
+
+            return TruthSettings(**settings)
+        from .pipeline import RenderSettings
+
+        return RenderSettings(**settings)
+
+    @property
+    def export(self):
+        if self.method != "export":
+            raise ParameterError(f"store entry {self.key[:16]} is a {self.method}, not an export")
+        from .export import load_export
+
+        return load_export(self.path)
+
+    @property
+    def outputs(self):
+        """Every buffer of the entry: buffers.exr's layers (and truth_extra.exr's, for a truth)."""
+        if self._outputs is None:
+            from .io import read_exr
+
+            layers = read_exr(self.path / "buffers.exr")
+            extra = self.path / "truth_extra.exr"
+            if extra.is_file():
+                layers.update(read_exr(extra))
+            self._outputs = layers
+        return self._outputs
+
+    def __getitem__(self, layer):
+        return self.outputs[layer]
+
+
+def _coerce(value):
+    """A parameter value given as text (CLI, entry references) -> int, float, None, bool or str."""
+    if not isinstance(value, str):
+        return value
+    low = value.strip().lower()
+    if low in ("none", "null"):
+        return None
+    if low in ("true", "false"):
+        return low == "true"
+    for kind in (int, float):
+        try:
+            return kind(value)
+        except ValueError:
+            pass
+    return value
+
+
+def _matches(parameters, query):
+    for name, want in query.items():
+        name = PARAMETER_ALIASES.get(name, name)
+        if name not in parameters:
+            return False
+        have = parameters[name]
+        if isinstance(want, (list, tuple)):
+            want = list(want)
+        if have != want or isinstance(have, bool) != isinstance(want, bool):
+            return False
+    return True
+
+
+class Store:
+    """A store directory (module docstring).  ``Store(root)`` opens an existing store;
+    ``Store(root, create=True)`` creates it (with its parents) if missing."""
+
+    def __init__(self, root, *, create=False):
+        self.root = Path(os.fspath(root)).absolute()
+        marker = self.root / MARKER_NAME
+        if not marker.is_file():
+            if not create:
+                raise InputFileError(f"{self.root}: not a hybridocc store (no {MARKER_NAME})")
+            if self.root.exists() and not self.root.is_dir():
+                raise InputFileError(f"{self.root}: store path exists and is not a directory")
+            from .io import write_json
+
+            try:
+                for sub in (ENTRIES_DIR, STAGING_DIR):
+                    (self.root / sub).mkdir(parents=True, exist_ok=True)
+            except OSError as exc:
+                raise InputFileError(f"{self.root}: cannot create the store ({exc.strerror})") from None
+            if not marker.is_file():  # another process may have created it meanwhile
+                write_json(marker, {"format": STORE_FORMAT, "version": STORE_FORMAT_VERSION,
+                                    "id": secrets.token_hex(16), "created_utc": _now_utc()})
+        from .io import read_json
+
+        meta = read_json(marker)
+        if not isinstance(meta, dict) or meta.get("format") != STORE_FORMAT:
+            raise InputFileError(f"{marker}: not a {STORE_FORMAT} marker")
+        if meta.get("version") != STORE_FORMAT_VERSION:
+            raise InputFileError(f"{marker}: store format version {meta.get('version')!r}, this hybridocc reads "
+                                 f"{STORE_FORMAT_VERSION}")
+        self.id = meta["id"]
+
+    def __repr__(self):
+        return f"Store({str(self.root)!r})"
+
+    # ---------------------------------------------------------------- entries on disk
+
+    def path(self, key):
+        """Directory of the entry ``key`` (whether or not it exists)."""
+        return self.root / ENTRIES_DIR / key
+
+    def keys(self):
+        """Keys of every entry directory (valid or not), sorted."""
+        try:
+            return sorted(name for name in os.listdir(self.root / ENTRIES_DIR) if _is_key(name))
+        except FileNotFoundError:
+            return []
+
+    def check(self, key):
+        """``(status, reason)``: ``("valid", "")``, ``("missing", ...)`` or ``("damaged", reason)``."""
+        path = self.path(key)
+        if not path.is_dir():
+            return "missing", "no entry directory"
+        meta_path = path / ENTRY_NAME
+        if not meta_path.is_file():
+            return "damaged", f"no {ENTRY_NAME}"
+        try:
+            with open(meta_path, "rb") as handle:
+                meta = json.loads(handle.read().decode("utf-8"))
+            if meta.get("format") != ENTRY_FORMAT or meta.get("key") != key:
+                return "damaged", f"{ENTRY_NAME} is not this entry's"
+            if entry_key(meta["inputs"]) != key:
+                return "damaged", "the recorded inputs do not hash to the key"
+            files = meta["files"]
+        except (OSError, ValueError, KeyError, TypeError, AttributeError) as exc:
+            return "damaged", f"unreadable {ENTRY_NAME} ({exc})"
+        for name, digest in sorted(files.items()):
+            file = path / name
+            if not file.is_file():
+                return "damaged", f"{name} is missing"
+            try:
+                if file_sha256(file) != digest:
+                    return "damaged", f"{name} does not match its recorded SHA-256"
+            except OSError as exc:
+                return "damaged", f"{name} is unreadable ({exc.strerror})"
+        return "valid", ""
+
+    def _read_meta(self, key):
+        from .io import read_json
+
+        return read_json(self.path(key) / ENTRY_NAME)
+
+    def resolve_key(self, text):
+        """The full key of ``text``: a key, or a unique prefix of at least 8 hex digits."""
+        text = str(text).strip().lower()
+        if _is_key(text):
+            return text
+        if len(text) < MIN_PREFIX or any(c not in "0123456789abcdef" for c in text):
+            raise ParameterError(f"store key must be 64 hex digits or a prefix of at least {MIN_PREFIX}, got {text!r}")
+        found = [k for k in self.keys() if k.startswith(text)]
+        if len(found) != 1:
+            raise ParameterError(f"{self.root}: {len(found)} entries have a key starting with {text!r}")
+        return found[0]
+
+    def entry(self, key):
+        """The :class:`StoreEntry` of ``key`` (or a unique prefix); checked valid first."""
+        key = self.resolve_key(key)
+        status, reason = self.check(key)
+        if status != "valid":
+            raise InputFileError(f"{self.path(key)}: store entry is {status} ({reason}); run the sweep again")
+        return StoreEntry(self.path(key), self._read_meta(key))
+
+    # ---------------------------------------------------------------- the index
+
+    def records(self):
+        """The index: ``{key: record}``, the last line of each key winning, in order of first appearance.
+
+        Lines that do not parse (a write cut short) are skipped.
+        """
+        records = {}
+        try:
+            with open(self.root / INDEX_NAME, "rb") as handle:
+                lines = handle.read().decode("utf-8", errors="replace").splitlines()
+        except FileNotFoundError:
+            return records
+        for line in lines:
+            try:
+                record = json.loads(line)
+            except ValueError:
+                continue
+            if isinstance(record, dict) and _is_key(record.get("key")):
+                records[record["key"]] = record
+        return records
+
+    def append_index(self, records):
+        """Append index lines (dicts); each line is written with one ``write`` call and fsync'ed."""
+        if not records:
+            return
+        data = "".join(canonical_json(r) + "\n" for r in records).encode("utf-8")
+        fd = os.open(self.root / INDEX_NAME, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+        try:
+            os.write(fd, data)
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+
+    def rebuild_index(self):
+        """Rewrite ``index.jsonl`` from the valid entries (atomically); returns their number."""
+        from .io import _write_bytes_atomic
+
+        lines = []
+        for key in self.keys():
+            if self.check(key)[0] == "valid":
+                lines.append(canonical_json(index_record(self._read_meta(key))) + "\n")
+        _write_bytes_atomic(self.root / INDEX_NAME, "".join(lines).encode("utf-8"))
+        return len(lines)
+
+    def find(self, **query):
+        """Index records whose parameters hold every ``name=value`` of ``query`` (``shadow_res``
+        is an alias of ``shadow_resolution``), in index order."""
+        return [r for r in self.records().values() if _matches(r.get("parameters", {}), query)]
+
+    def lookup(self, key=None, **query):
+        """The one :class:`StoreEntry` with ``key`` (or prefix), or whose parameters match ``query``.
+
+        Raises ParameterError when none or several match (naming the parameters that differ).
+        """
+        if key is not None:
+            if query:
+                raise ParameterError("give a store key or parameters, not both")
+            return self.entry(key)
+        found = self.find(**query)
+        described = ", ".join(f"{k}={v!r}" for k, v in query.items()) or "no parameters"
+        if not found:
+            raise ParameterError(f"{self.root}: no store entry matches {described}")
+        if len(found) > 1:
+            names = sorted({n for r in found for n, v in r["parameters"].items()
+                            if any(o["parameters"].get(n) != v for o in found)})
+            raise ParameterError(f"{self.root}: {len(found)} store entries match {described}; they differ in "
+                                 f"{', '.join(names)}")
+        return self.entry(found[0]["key"])
+
+    # ---------------------------------------------------------------- writing entries
+
+    def staging_dir(self, key):
+        """A new, empty staging directory for ``key`` (named after the host and process)."""
+        name = f"{key}.{socket.gethostname()}.{os.getpid()}.{secrets.token_hex(4)}"
+        path = self.root / STAGING_DIR / name
+        path.mkdir(parents=True)
+        return path
+
+    def clean_staging(self):
+        """Remove staging directories left by dead processes of this host; returns their number."""
+        host, removed = socket.gethostname(), 0
+        try:
+            names = os.listdir(self.root / STAGING_DIR)
+        except FileNotFoundError:
+            return 0
+        for name in names:
+            parts = name.split(".")
+            if len(parts) < 4 or parts[-3] != host or not parts[-2].isdigit():
+                continue
+            pid = int(parts[-2])
+            if pid != os.getpid() and not _pid_alive(pid):
+                shutil.rmtree(self.root / STAGING_DIR / name, ignore_errors=True)
+                removed += 1
+        return removed
+
+    def discard(self, key):
+        """Move a (damaged) entry out of ``entries/`` and delete it."""
+        path = self.path(key)
+        if not path.exists():
+            return
+        trash = self.root / STAGING_DIR / f"{key}.{socket.gethostname()}.{os.getpid()}.{secrets.token_hex(4)}.old"
+        try:
+            os.rename(path, trash)
+        except FileNotFoundError:
+            return
+        shutil.rmtree(trash, ignore_errors=True)
+
+    def write_entry(self, key, meta, writer):
+        """Write an entry: ``writer(directory)`` writes the usual files into a staging directory;
+        then ``entry.json`` (``meta`` + ``files``: the SHA-256 of every file) is written there and
+        the directory is renamed onto ``entries/<key>``.
+
+        If a valid entry with that key appeared meanwhile (another worker), the new files are
+        dropped and the existing entry's meta returned.  Returns the entry meta.
+        """
+        from .io import write_json
+
+        staging = self.staging_dir(key)
+        try:
+            meta = dict(meta, **writer(staging))
+            meta["files"] = {name: file_sha256(staging / name) for name in sorted(os.listdir(staging))
+                             if not name.startswith(".")}
+            meta.update(format=ENTRY_FORMAT, key=key, written_utc=_now_utc())
+            if entry_key(meta["inputs"]) != key:
+                raise ParameterError(f"entry inputs do not hash to the key {key[:16]}")
+            write_json(staging / ENTRY_NAME, meta)
+            final = self.path(key)
+            final.parent.mkdir(parents=True, exist_ok=True)
+            if final.exists() and self.check(key)[0] != "valid":
+                self.discard(key)
+            try:
+                os.rename(staging, final)
+            except OSError:  # a complete entry is there already (it was rendered twice)
+                if self.check(key)[0] != "valid":
+                    raise
+                existing = self._read_meta(key)
+                if existing["digests"] != meta["digests"]:
+                    raise InputFileError(f"{final}: an entry with the same key but other bits exists; "
+                                         "the output is not reproducible on this worker") from None
+                return existing
+            from .io import _fsync_dir
+
+            _fsync_dir(final.parent)
+            return meta
+        finally:
+            shutil.rmtree(staging, ignore_errors=True)
+
+
+def index_record(meta):
+    """The index line of an entry's meta (entry.json)."""
+    return {"key": meta["key"], "method": meta["method"], "parameters": meta["parameters"],
+            "digests": meta["digests"], "time_s": meta.get("time_s"), "worker": meta.get("worker"),
+            "written_utc": meta.get("written_utc"), "output_format_version": meta["inputs"].get("output_format_version")}
+
+
+def parse_entry_reference(text):
+    """``(Store, key or None, query)`` of ``STORE#KEY`` or ``STORE#name=value,name=value``; None
+    when ``text`` holds no ``#`` or the part before it is not a store directory."""
+    text = os.fspath(text)
+    root, sep, selector = text.rpartition("#")
+    if not sep or not os.path.isfile(os.path.join(root, MARKER_NAME)):
+        return None
+    store = Store(root)
+    if "=" not in selector:
+        return store, selector, {}
+    query = {}
+    for part in selector.split(","):
+        name, eq, value = part.partition("=")
+        if not eq or not name.strip():
+            raise ParameterError(f"store entry selector {selector!r}: expected name=value pairs separated by commas")
+        query[name.strip()] = _coerce(value.strip())
+    return store, None, query
