@@ -686,8 +686,9 @@ def load_layers(path):
     ----------
     path : str or os.PathLike
         A directory holding ``buffers.exr`` (``hybridocc render`` / ``hybridocc export``
-        output), an ``.exr`` file (:func:`hybridocc.io.read_exr`), or a ``.npy`` file (one
-        array, usable as any single layer).
+        output), an ``.exr`` file (:func:`hybridocc.io.read_exr`), a ``.npy`` file (one
+        array, usable as any single layer), or a store entry ``STORE#KEY`` (a key or unique
+        prefix) or ``STORE#name=value,...`` (:meth:`hybridocc.store.Store.lookup`).
 
     Returns
     -------
@@ -703,6 +704,13 @@ def load_layers(path):
 
     path = os.fspath(path)
     settings = None
+    if not os.path.exists(path):  # a store entry, STORE#KEY or STORE#name=value,... (docs/sweep.md)
+        from .store import parse_entry_reference
+
+        entry = parse_entry_reference(path)
+        if entry is not None:
+            store, key, query = entry
+            path = os.fspath(store.lookup(key, **query).path)
     if os.path.isdir(path):
         exr = os.path.join(path, "buffers.exr")
         if not os.path.isfile(exr):
@@ -740,8 +748,10 @@ def add_compare_parser(subparsers):
                     "the layer's (docs/oracle.md); the options override them.  Exit status: 0 if every layer "
                     "passes, 1 if any fails, 2 on bad input (missing files or layers, sizes or dtypes that "
                     "differ, NaN or Inf in the candidate unless --nonfinite fail).")
-    parser.add_argument("reference", metavar="REF", help="reference: directory with buffers.exr, .exr or .npy")
-    parser.add_argument("candidate", metavar="CANDIDATE", help="candidate: directory with buffers.exr, .exr or .npy")
+    parser.add_argument("reference", metavar="REF", help="reference: directory with buffers.exr, .exr, .npy, or a "
+                                                         "store entry STORE#KEY or STORE#name=value,...")
+    parser.add_argument("candidate", metavar="CANDIDATE", help="candidate: directory with buffers.exr, .exr, .npy or "
+                                                               "a store entry")
     parser.add_argument("--layer", action="append", default=None, metavar="NAME",
                         help="layer to compare; repeat for several, 'all' for every layer of REF (default: final)")
     parser.add_argument("--max-abs", type=float, default=None, metavar="X",

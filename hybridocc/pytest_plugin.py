@@ -8,7 +8,9 @@ Contract (docs/oracle.md, "pytest plugin"):
   :class:`hybridocc.testing.Reference` (``ref["ao"]``, ``ref.inputs``, ``ref.path``,
   ``ref.assert_matches(candidate, layer=...)``), rendered and exported on first use and cached
   under the cache directory, keyed by the configuration and ``OUTPUT_FORMAT_VERSION``
-  (:func:`hybridocc.testing.reference`).
+  (:func:`hybridocc.testing.reference`).  ``hybridocc_reference(store=STORE, key=KEY)`` or
+  ``hybridocc_reference(store=STORE, scene="default", lights=128)`` returns an entry of a sweep
+  store instead (:func:`hybridocc.testing.reference_from_store`, docs/sweep.md).
 * ``--hybridocc-cache DIR`` -- the cache (default: ``hybridocc`` in pytest's cache directory,
   ``.pytest_cache/d/hybridocc``).  ``--hybridocc-update`` -- render every requested
   reference again, once per session.
@@ -27,7 +29,8 @@ from pathlib import Path
 
 import pytest
 
-from .testing import Configuration, ReferenceMismatch, configuration, reference
+from .errors import ParameterError
+from .testing import Configuration, ReferenceMismatch, configuration, reference, reference_from_store
 
 
 @dataclass
@@ -99,12 +102,18 @@ def hybridocc_reference(request, hybridocc_cache_dir, hybridocc_artifacts):
 
     ``config`` is a name of ``hybridocc.testing.CONFIGURATIONS``, a RenderSettings or a
     Configuration; ``kwargs`` (scene, probe, settings, shadow_maps, RenderSettings fields) go to
-    :func:`hybridocc.testing.configuration`.
+    :func:`hybridocc.testing.configuration`.  With ``store=STORE`` the reference is an entry of a
+    sweep store instead, by ``key=`` or by parameters (``store=..., scene="default", lights=128``;
+    :func:`hybridocc.testing.reference_from_store`).
     """
     state = request.config.stash[_STATE]
     update = request.config.getoption("hybridocc_update")
 
-    def get(config=None, **kwargs):
+    def get(config=None, *, store=None, key=None, **kwargs):
+        if store is not None or key is not None:  # an entry of a sweep store (docs/sweep.md)
+            if store is None or config is not None:
+                raise ParameterError("a store reference needs store=... and a key or parameters, no configuration")
+            return reference_from_store(store, key, artifacts_dir=hybridocc_artifacts, **kwargs)
         conf = config if isinstance(config, Configuration) else configuration(config, **kwargs)
         key = conf.key()
         ref = reference(conf, cache_dir=hybridocc_cache_dir, update=update and key not in state.updated,

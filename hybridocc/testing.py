@@ -33,7 +33,7 @@ import numpy as np
 from .errors import ParameterError
 
 __all__ = ["CONFIGURATIONS", "Configuration", "configuration", "Reference", "reference", "ReferenceMismatch",
-           "assert_matches_reference", "write_artifacts"]
+           "assert_matches_reference", "write_artifacts", "reference_from_store"]
 
 SMALL = dict(width=64, height=48, lights=8, shadow_resolution=64, ssao_samples=8)
 
@@ -203,6 +203,20 @@ def reference(config=None, *, cache_dir, update=False, artifacts_dir=None, **kwa
                shadow_maps=config.shadow_maps, metadata={"cache_key": key, "configuration": config.description()})
         loaded = load_export(path)
     return Reference(config, loaded, None if artifacts_dir is None else Path(artifacts_dir))
+
+
+def reference_from_store(store, key=None, *, artifacts_dir=None, **parameters):
+    """The :class:`Reference` of a store entry (docs/sweep.md), by ``key`` (or a unique prefix)
+    or by ``parameters`` (``scene="default", lights=128``; exactly one entry must match).
+
+    An ``export`` entry gives the Export as ``ref.inputs``; a ``render`` or ``truth`` entry gives
+    the :class:`hybridocc.store.StoreEntry` (``ref.path``, ``ref.settings``, the layers).
+    """
+    from .store import Store
+
+    entry = (store if isinstance(store, Store) else Store(store)).lookup(key, **parameters)
+    return Reference(None, entry.export if entry.method == "export" else entry,
+                     None if artifacts_dir is None else Path(artifacts_dir))
 
 
 @dataclass(eq=False)
