@@ -259,14 +259,14 @@ def resolve_probe_source(source, layout="auto"):
     return resolve_probe(source, layout)
 
 
-def _text(point, name, default, where):
+def _text(point, name, default):
     value = point.get(name, default)
     if not isinstance(value, str) or not value:
-        raise ParameterError(f"{where}: {name} must be a non-empty string, got {value!r}")
+        raise ParameterError(f"{name} must be a non-empty string, got {value!r}")
     return value
 
 
-def _settings_values(point, names, where):
+def _settings_values(point, names):
     values = {}
     for name, value in point.items():
         name = PARAMETER_ALIASES.get(name, name)
@@ -275,9 +275,9 @@ def _settings_values(point, names, where):
     if "size" in point:
         size = point["size"]
         if not (isinstance(size, list) and len(size) == 2):
-            raise ParameterError(f"{where}: size must be [width, height], got {size!r}")
+            raise ParameterError(f"size must be [width, height], got {size!r}")
         if "width" in point or "height" in point:
-            raise ParameterError(f"{where}: give size or width/height, not both")
+            raise ParameterError("give size or width/height, not both")
         values["width"], values["height"] = size
     return values
 
@@ -309,22 +309,22 @@ def plan(spec):
     for number, point in enumerate(spec.points, 1):
         where = f"entry {number} ({_describe(point)})"
         try:
-            method = _text(point, "method", "render", where)
+            method = _text(point, "method", "render")
             if method not in METHODS:
                 raise ParameterError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
-            scene_text = _text(point, "scene", "default", where)
-            probe_text = _text(point, "probe", "default", where)
-            layout = _text(point, "probe_layout", "auto", where)
+            scene_text = _text(point, "scene", "default")
+            probe_text = _text(point, "probe", "default")
+            layout = _text(point, "probe_layout", "auto")
             scene_source = resolver.source(scene_text)
             probe_source = resolver.probe_source(probe_text, layout)
             if method == "truth":
-                values = _settings_values(point, _truth_fields(), where)
+                values = _settings_values(point, _truth_fields())
                 level = values.get("level", TruthSettings.level)
                 for name in _TRUTH_UNUSED.get(level, ()):
                     values.pop(name, None)
                 settings = TruthSettings(**values)
             else:
-                settings = RenderSettings(**_settings_values(point, _render_fields(), where))
+                settings = RenderSettings(**_settings_values(point, _render_fields()))
             frame = point.get("frame")
             if scene_source in BUILTIN_ANIMATIONS:
                 if frame is None:
@@ -605,13 +605,15 @@ class _Cluster:
             except Exception as exc:  # noqa: BLE001 - a cancelled future
                 error = exc
             if attempt <= retries:
-                again = submit(entry, attempt + 1)
-                pending[again] = (entry, attempt + 1)
-                queue.add(again)
-            else:
-                text = " ".join(f"{type(error).__name__}: {error}".split())
-                failures.append((entry, text, attempt))
-            future.release()
+                try:
+                    again = submit(entry, attempt + 1)
+                except Exception as exc:  # noqa: BLE001 - e.g. the cluster is gone: report, go on
+                    error = exc
+                else:
+                    pending[again] = (entry, attempt + 1)
+                    queue.add(again)
+                    continue
+            failures.append((entry, " ".join(f"{type(error).__name__}: {error}".split()), attempt))
         return failures
 
 
@@ -686,6 +688,7 @@ def run_sweep(spec, store, *, scheduler=None, client=None, workers=None, process
         Failures are reported there; they do not stop the other entries.
     """
     started = time.perf_counter()
+    origin = None if isinstance(spec, (Spec, dict)) else os.fspath(spec)
     if not isinstance(spec, Spec):
         spec = parse_spec(spec) if isinstance(spec, dict) else load_spec(spec)
     if isinstance(retries, bool) or not isinstance(retries, int) or retries < 0:
@@ -693,7 +696,10 @@ def run_sweep(spec, store, *, scheduler=None, client=None, workers=None, process
     cluster = _Cluster(scheduler=scheduler, client=client, workers=workers, processes=processes,
                        numba_threads=numba_threads)
     _distributed()
-    planned = plan(spec)
+    try:
+        planned = plan(spec)
+    except HybridoccError as exc:
+        raise type(exc)(f"{origin}: {exc}" if origin else str(exc)) from None
     store = store if isinstance(store, Store) else Store(store, create=True)
     store.clean_staging()
     records = store.records()
