@@ -13,6 +13,7 @@ implementations: compare (metrics and comparators), load_export (`hybridocc expo
 hybridocc.testing.assert_matches_reference and the pytest plugin (docs/oracle.md).
 The specification is docs/spec.md.
 """
+from . import testing
 from ._version import __version__
 from .animation import (AnimatedObject, Animation, MeshSequence, ObjectAnimation, get_animation, iter_render_animation,
                         load_mesh_sequence, render_animation)
@@ -25,7 +26,6 @@ from .model.camera import Camera, frame_bounds
 from .model.lights import Lights, fibonacci_directions, sample_probe
 from .model.probe import Probe, default_probe, load_probe, probe_integral, uniform_probe
 from .model.scene import Scene, load_scene
-from . import testing
 from .oracle.compare import Comparison, Tolerance, compare
 from .pipeline import LAYERS, OUTPUT_FORMAT_VERSION, RenderResult, RenderSettings, combine, render
 from .scenes import default_scene, get_scene

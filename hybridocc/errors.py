@@ -35,6 +35,10 @@ class TruthDependencyError(HybridoccError):
     """The optional ray-casting dependency (embreex) is not installed."""
 
 
+class DistDependencyError(HybridoccError):
+    """Dask (the ``dist`` extra) is not installed."""
+
+
 class NonFiniteError(ParameterError):
     """The candidate holds NaN or Inf values; ``counts`` and ``positions`` say how many and where."""
 

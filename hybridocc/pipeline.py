@@ -18,15 +18,8 @@ from dataclasses import asdict, dataclass, field, fields, replace
 
 import numpy as np
 
-from ._validate import (
-    check_choice,
-    check_image_size,
-    check_int,
-    check_optional_int,
-    check_optional_real,
-    check_real,
-    check_seed,
-)
+from ._validate import (check_choice, check_image_size, check_int, check_optional_int, check_optional_real, check_real,
+                        check_seed)
 from ._version import __version__
 from .errors import ParameterError, ResourceError
 from .io import buffer_digest, file_digest

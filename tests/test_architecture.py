@@ -55,3 +55,13 @@ def test_nothing_below_the_command_line_imports_it():
             continue
         text = path.read_text()
         assert "from ..cli" not in text and "from .cli" not in text and "hybridocc.cli" not in text, path
+
+
+def test_every_module_imports():
+    import importlib
+    import pkgutil
+
+    optional = {"hybridocc.oracle.pytest_plugin"}  # imported by pytest itself
+    for info in pkgutil.walk_packages([str(ROOT)], prefix="hybridocc."):
+        if info.name not in optional and not info.name.endswith("__main__"):
+            importlib.import_module(info.name)

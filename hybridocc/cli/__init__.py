@@ -7,6 +7,7 @@
 * ``hybridocc compare REF CANDIDATE`` compares two renders (exit 0 pass, 1 fail, 2 bad input).
 * ``hybridocc animate [SCENE ...] --frames N`` renders an animation (docs/animation.md).
 * ``hybridocc truth [SCENE]`` renders the ray-cast ground truth (docs/truth.md).
+* ``hybridocc sweep SPEC --out STORE`` renders a sweep into a store, on Dask (docs/sweep.md).
 
 One module per subcommand, each with ``add_parser(subparsers)`` and ``run(args)``; the shared
 options live in :mod:`._options`, the progress bars in :mod:`._progress`.  Bad input prints
@@ -21,7 +22,7 @@ from ..errors import HybridoccError
 __all__ = ["COMMANDS", "build_parser", "main"]
 
 #: subcommand -> module of this package (imported when the parser is built)
-COMMANDS = {"render": "render", "export": "export", "compare": "compare", "animate": "animate", "truth": "truth"}
+COMMANDS = {"render": "render", "export": "export", "compare": "compare", "animate": "animate", "truth": "truth", "sweep": "sweep"}
 
 
 def _command_module(name):

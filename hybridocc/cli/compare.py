@@ -22,8 +22,10 @@ def add_parser(subparsers):
                     "the layer's (docs/oracle.md); the options override them.  Exit status: 0 if every layer "
                     "passes, 1 if any fails, 2 on bad input (missing files or layers, sizes or dtypes that "
                     "differ, NaN or Inf in the candidate unless --nonfinite fail).")
-    parser.add_argument("reference", metavar="REF", help="reference: directory with buffers.exr, .exr or .npy")
-    parser.add_argument("candidate", metavar="CANDIDATE", help="candidate: directory with buffers.exr, .exr or .npy")
+    parser.add_argument("reference", metavar="REF", help="reference: directory with buffers.exr, .exr, .npy, or a "
+                                                         "store entry STORE#KEY or STORE#name=value,...")
+    parser.add_argument("candidate", metavar="CANDIDATE", help="candidate: directory with buffers.exr, .exr, .npy or "
+                                                               "a store entry")
     parser.add_argument("--layer", action="append", default=None, metavar="NAME",
                         help="layer to compare; repeat for several, 'all' for every layer of REF (default: final)")
     parser.add_argument("--max-abs", type=float, default=None, metavar="X",

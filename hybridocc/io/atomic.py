@@ -27,7 +27,7 @@ def _remove_quietly(path):
         pass
 
 
-def _fsync_dir(directory):
+def fsync_dir(directory):
     """Make a rename in ``directory`` durable where the platform allows it."""
     try:
         fd = os.open(directory, os.O_RDONLY)
@@ -77,7 +77,7 @@ def atomic_path(path):
         if isinstance(exc, OSError):
             raise InputFileError(f"{path}: cannot write ({exc})") from exc
         raise
-    _fsync_dir(os.path.dirname(os.path.abspath(path)))
+    fsync_dir(os.path.dirname(os.path.abspath(path)))
 
 
 def write_bytes_atomic(path, data):
@@ -134,7 +134,7 @@ class OutputStaging:
             _fsync_file(tmp)
         for name, tmp in self._staged.items():
             os.replace(tmp, os.path.join(self.out_dir, name))
-        _fsync_dir(self.out_dir)
+        fsync_dir(self.out_dir)
         return {name: os.path.join(self.out_dir, name) for name in self._staged}
 
 

@@ -54,7 +54,7 @@ def describe_buffer(array):
     }
 
 
-def _json_default(value):
+def json_default(value):
     if isinstance(value, np.generic):
         return value.item()
     if isinstance(value, np.ndarray):
@@ -75,7 +75,7 @@ def write_json(path, obj):
     """
     try:
         text = json.dumps(obj, sort_keys=True, indent=2, ensure_ascii=False, allow_nan=False,
-                          default=_json_default)
+                          default=json_default)
     except (TypeError, ValueError) as exc:
         raise ParameterError(f"cannot write {os.fspath(path)} as JSON: {exc}") from exc
     write_bytes_atomic(path, (text + "\n").encode("utf-8"))

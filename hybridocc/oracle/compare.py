@@ -53,6 +53,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import InputFileError, NonFiniteError, ParameterError
+from ..formats.store import parse_entry_reference
 from ..io import auto_exposure, encode_srgb8, read_exr, read_json, tonemap_srgb
 
 __all__ = ["Tolerance", "DEFAULT_TOLERANCES", "default_tolerance", "Comparison", "NonFiniteError", "compare",
@@ -678,8 +679,9 @@ def load_layers(path):
     ----------
     path : str or os.PathLike
         A directory holding ``buffers.exr`` (``hybridocc render`` / ``hybridocc export``
-        output), an ``.exr`` file (:func:`hybridocc.io.read_exr`), or a ``.npy`` file (one
-        array, usable as any single layer).
+        output), an ``.exr`` file (:func:`hybridocc.io.read_exr`), a ``.npy`` file (one
+        array, usable as any single layer), or a store entry ``STORE#KEY`` (a key or unique
+        prefix) or ``STORE#name=value,...`` (:meth:`hybridocc.formats.store.Store.lookup`).
 
     Returns
     -------
@@ -690,6 +692,11 @@ def load_layers(path):
     """
     path = os.fspath(path)
     settings = None
+    if not os.path.exists(path):  # a store entry, STORE#KEY or STORE#name=value,... (docs/sweep.md)
+        entry = parse_entry_reference(path)
+        if entry is not None:
+            store, key, query = entry
+            path = os.fspath(store.lookup(key, **query).path)
     if os.path.isdir(path):
         exr = os.path.join(path, "buffers.exr")
         if not os.path.isfile(exr):

@@ -33,6 +33,7 @@ import numpy as np
 from .. import pipeline
 from ..errors import ParameterError
 from ..formats.oracle import Export, export, load_export
+from ..formats.store import Store
 from ..io import atomic_output_dir, buffer_digest, file_digest, write_exr, write_png
 from ..model.probe import Probe
 from ..model.scene import Scene
@@ -41,7 +42,7 @@ from ..scenes import BUILTIN_SCENES
 from .compare import compare, preview_image
 
 __all__ = ["CONFIGURATIONS", "Configuration", "configuration", "Reference", "reference", "ReferenceMismatch",
-           "assert_matches_reference", "write_artifacts"]
+           "assert_matches_reference", "write_artifacts", "reference_from_store"]
 
 SMALL = dict(width=64, height=48, lights=8, shadow_resolution=64, ssao_samples=8)
 
@@ -197,6 +198,18 @@ def reference(config=None, *, cache_dir, update=False, artifacts_dir=None, **kwa
                shadow_maps=config.shadow_maps, metadata={"cache_key": key, "configuration": config.description()})
         loaded = load_export(path)
     return Reference(config, loaded, None if artifacts_dir is None else Path(artifacts_dir))
+
+
+def reference_from_store(store, key=None, *, artifacts_dir=None, **parameters):
+    """The :class:`Reference` of a store entry (docs/sweep.md), by ``key`` (or a unique prefix)
+    or by ``parameters`` (``scene="default", lights=128``; exactly one entry must match).
+
+    An ``export`` entry gives the Export as ``ref.inputs``; a ``render`` or ``truth`` entry gives
+    the :class:`hybridocc.formats.store.StoreEntry` (``ref.path``, ``ref.settings``, the layers).
+    """
+    entry = (store if isinstance(store, Store) else Store(store)).lookup(key, **parameters)
+    return Reference(None, entry.export if entry.method == "export" else entry,
+                     None if artifacts_dir is None else Path(artifacts_dir))
 
 
 @dataclass(eq=False)

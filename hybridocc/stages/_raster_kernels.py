@@ -18,10 +18,9 @@ written from that text alone) reproduces the bits.  In short:
   order, so the buffers do not depend on the tile size or the thread count); shadow maps are
   parallel over lights.
 """
+import numba as nb
 import numpy as np
 from numba import prange
-
-import numba as nb
 
 from .._jit import JIT_OPTIONS, ngjit, ngjit_parallel
 
