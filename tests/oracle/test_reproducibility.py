@@ -13,7 +13,7 @@ from hybridocc.cli import main
 from hybridocc.pipeline import OUTPUT_FORMAT_VERSION
 from hybridocc.oracle.reproducibility import render_digests, verify_manifest
 
-sys.path.insert(0, str(Path(__file__).resolve().parent / "golden"))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "golden"))
 from configs import CONFIGS, DIGESTS, compute  # noqa: E402
 
 GOLDEN = json.loads(DIGESTS.read_text())

@@ -15,7 +15,7 @@ from hybridocc.cli.compare import add_parser, run
 from hybridocc.errors import HybridoccError, ParameterError
 from hybridocc.pipeline import LAYERS
 
-SMALL = dict(width=64, height=48, lights=8, shadow_resolution=64, ssao_samples=8)
+from helpers import SMALL  # noqa: E402
 F32 = np.float32
 
 

@@ -15,7 +15,7 @@ import skimage.metrics  # noqa: F401
 
 pytest_plugins = ["pytester"]
 
-EXAMPLE = Path(__file__).resolve().parent.parent / "examples" / "gpu_oracle_test"
+EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "gpu_oracle_test"
 # the plugin was imported above, before the inner sessions' assertion rewriting: silence that warning
 PLUGIN = ["-p", "hybridocc.oracle.pytest_plugin", "-W", "ignore::pytest.PytestAssertRewriteWarning"]
 

@@ -11,6 +11,7 @@ import subprocess
 import sys
 
 import numpy as np
+from helpers import pixel_area_on_ground, top_camera
 
 import hybridocc as ho
 import pytest
@@ -39,14 +40,8 @@ from hybridocc import truth  # noqa: E402
 from hybridocc.scenes.study import fins_scene  # noqa: E402
 
 
-def top_camera(height=10.0, fov=40.0, size=256):
-    """Straight down: the ground plane maps uniformly onto the image (constant pixel area)."""
-    return Camera((0.0, height, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, -1.0), fov, height - 3.0, height + 1.0, size, size)
 
 
-def pixel_area_on_ground(cam):
-    side = 2.0 * cam.eye[1] * np.tan(np.radians(cam.fov_y) / 2.0)
-    return (side / cam.height) ** 2
 
 
 def oblique_camera(width=96, height=72):

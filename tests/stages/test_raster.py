@@ -1,5 +1,6 @@
 """The rasterizer against hand-typed coverage, the fill rule, depth ties and clipping."""
 import numpy as np
+from helpers import window_matrix
 import pytest
 
 from hybridocc.stages import _raster_kernels as K
@@ -13,10 +14,6 @@ from hybridocc.stages.shading import reconstruct_positions
 import raster_reference
 
 
-def window_matrix(width, height):
-    """Clip matrix taking (x_win, y_win, z) to clip space with w = 1 (an orthographic view
-    whose window coordinates are the vertex x, y); exact for power-of-two image sizes."""
-    return np.array([[2.0 / width, 0, 0, -1], [0, -2.0 / height, 0, 1], [0, 0, 1, 0], [0, 0, 0, 1]])
 
 
 def draw_window(triangles, width=6, height=6, fill_rule=K.FILL_TOP_LEFT, tile_size=0):

@@ -9,6 +9,7 @@ float32; coverage must agree with exact rational clipping up to 1/128 pixel.
 """
 import numba
 import numpy as np
+from helpers import window_matrix
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -76,9 +77,6 @@ def perspective(width, height, fov_y=60.0, near=0.5, far=50.0):
     return p
 
 
-def window_matrix(width, height):
-    """(x_win, y_win, z) -> clip with w = 1: window coordinates exact for power-of-two sizes."""
-    return np.array([[2.0 / width, 0, 0, -1], [0, -2.0 / height, 0, 1], [0, 0, 1, 0], [0, 0, 0, 1]])
 
 
 # ---------------------------------------------------------------------------- strategies

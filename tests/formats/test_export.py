@@ -9,6 +9,7 @@ import argparse
 import json
 
 import numpy as np
+from helpers import same_array_bits as same_bits
 import pytest
 
 from hybridocc.errors import InputFileError, ParameterError
@@ -17,7 +18,7 @@ from hybridocc.cli.export import add_parser, run
 from hybridocc.io import buffer_digest, read_exr, read_json
 from hybridocc.pipeline import LAYERS, OUTPUT_FORMAT_VERSION
 
-SMALL = dict(width=64, height=48, lights=8, shadow_resolution=64, ssao_samples=8)
+from helpers import SMALL  # noqa: E402
 CLI_SMALL = ["--width", "64", "--height", "48", "--lights", "8", "--shadow-res", "64", "--ssao-samples", "8",
              "--quiet"]
 
@@ -35,8 +36,6 @@ def npy(exported, name):
     return np.load(exported.path / exported.meta["arrays"][name]["npy"])
 
 
-def same_bits(a, b):
-    return a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes()
 
 
 # ------------------------------------------------------------------------------- the files

@@ -97,7 +97,7 @@ def test_builtin_names_resolve():
 def test_the_shipped_gltf_scene_graph_loads_with_its_materials():
     from pathlib import Path
 
-    scene = load_scene(Path(__file__).resolve().parents[1] / "data" / "courtyard.glb")
+    scene = load_scene(Path(__file__).resolve().parents[2] / "data" / "courtyard.glb")
     # floor 4 x 0.1 x 4 at y = -0.05 .. lintel top at 1.8; four instanced pillars via node transforms
     np.testing.assert_allclose(scene.bounds, [[-2.0, -0.1, -2.0], [2.0, 1.8, 2.0]], atol=1e-5)
     colours = np.unique(np.round(scene.albedo, 5), axis=0)

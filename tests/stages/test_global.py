@@ -1,6 +1,7 @@
 """The global part: shadow maps, analytic shadow areas, energy, and invariance to batching."""
 import numba
 import numpy as np
+from helpers import pixel_area_on_ground, top_camera
 import pytest
 
 from hybridocc.model.camera import Camera
@@ -12,14 +13,8 @@ from hybridocc.stages.shading import noise_shifts, noise_texture, shade_global
 from hybridocc.stages.shadow import fit_light_frames, light_basis, render_shadow_maps
 
 
-def top_camera(height=10.0, fov=40.0, size=256):
-    """Straight down: the ground plane maps uniformly onto the image (constant pixel area)."""
-    return Camera((0.0, height, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, -1.0), fov, height - 3.0, height + 1.0, size, size)
 
 
-def pixel_area_on_ground(cam):
-    side = 2.0 * cam.eye[1] * np.tan(np.radians(cam.fov_y) / 2.0)
-    return (side / cam.height) ** 2
 
 
 @pytest.mark.parametrize("theta_deg", [45.0, 55.0])
