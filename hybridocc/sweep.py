@@ -1,7 +1,7 @@
 """Sweeps: many renders, truths and exports into one content-addressed store, run on Dask.
 
 A *spec* (TOML, docs/sweep.md) names values; :func:`plan` turns it into entries, each with the
-key of :mod:`hybridocc.store`; :func:`run_sweep` renders the entries the store lacks (or holds
+key of :mod:`hybridocc.formats.store`; :func:`run_sweep` renders the entries the store lacks (or holds
 damaged) on a ``dask.distributed`` cluster -- by default a local one sized to the machine --,
 retries a failing entry once and reports it in the summary without stopping the others.
 :func:`verify_store` renders a sample of a store's entries again and compares their bits.
@@ -458,7 +458,7 @@ def _check_inputs(described, inputs):
 
 def execute_entry(entry, store_root, numba_threads=None):
     """Run on a worker: produce the entry into a staging directory of the store and publish it
-    (:meth:`hybridocc.store.Store.write_entry`); returns its index record."""
+    (:meth:`hybridocc.formats.store.Store.write_entry`); returns its index record."""
 
     _set_numba_threads(numba_threads)
     store = Store(store_root)

@@ -265,7 +265,7 @@ def get_animation(spec, *, fps=DEFAULT_FPS):
     Parameters
     ----------
     spec : str, Animation, or sequence of str/path
-        A built-in animation (``flag``, ``tube``: :data:`hybridocc.animated_scenes.BUILTIN_ANIMATIONS`),
+        A built-in animation (``flag``, ``tube``: :data:`hybridocc.animation.builtin.BUILTIN_ANIMATIONS`),
         an Animation (returned as is), or mesh files / glob patterns for
         :func:`load_mesh_sequence`.  A one-element sequence holding a built-in name counts as
         that name.

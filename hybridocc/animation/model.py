@@ -325,7 +325,7 @@ def translation_matrix(offset):
 
 def compose(*matrices):
     """The product ``matrices[0] @ matrices[1] @ ...`` of (4, 4) matrices (applied right to
-    left), summed in a fixed order (:func:`hybridocc.camera.matmul`, no BLAS)."""
+    left), summed in a fixed order (:func:`hybridocc.model.camera.matmul`, no BLAS)."""
     out = np.eye(4)
     for m in matrices:
         out = matmul(out, m)

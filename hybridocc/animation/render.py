@@ -35,7 +35,7 @@ def frame_from_inputs(inputs):
 
 
 def animation_camera(animation, frames=None, *, width=640, height=480):
-    """The default camera of an animation: :func:`~hybridocc.camera.frame_bounds` of the union
+    """The default camera of an animation: :func:`~hybridocc.model.camera.frame_bounds` of the union
     of the bounding boxes of ``frames`` (see :meth:`Animation.frame_indices`)."""
     if not isinstance(animation, Animation):
         raise ParameterError(f"animation must be a hybridocc Animation, got {type(animation).__name__}")

@@ -175,7 +175,7 @@ def load_mesh_sequence(files, *, fps=DEFAULT_FPS, name=None):
     files : str, path, or sequence of str/path
         Explicit files in frame order, and/or glob patterns (``"frames/*.obj"``), each
         pattern's matches sorted naturally (``f2`` before ``f10``).  Any format
-        :func:`hybridocc.scene.load_scene` reads; glTF with animations or morph targets is
+        :func:`hybridocc.model.scene.load_scene` reads; glTF with animations or morph targets is
         refused (see :func:`check_gltf_static`).
     fps : float, keyword-only
     name : str, keyword-only; default: the first file's stem

@@ -44,7 +44,7 @@ def write_animation(results, out_dir, *, preview="gif", fps=None, exposure=None)
     """Write rendered frames as they come, then the preview and the animation manifest.
 
     For each RenderResult (in order) ``out_dir/frame_KKKK/`` gets ``buffers.exr``,
-    ``final.png`` and ``manifest.json`` by :func:`hybridocc.output.write_render` -- the
+    ``final.png`` and ``manifest.json`` by :func:`hybridocc.formats.render.write_render` -- the
     same files ``hybridocc render`` writes, all or nothing per frame, ``final.png``
     auto-exposed per frame.  After the last frame ``preview.gif`` (if asked for) and
     ``animation.json`` appear together.  ``KKKK`` is the frame index, from

@@ -101,7 +101,7 @@ def _pid_alive(pid):
 class StoreEntry:
     """One valid entry of a store: ``key``, ``path`` (its directory), ``meta`` (entry.json),
     ``method``, ``parameters``, ``digests``; ``settings`` and ``outputs`` (the buffers, read on
-    first use) so that it serves wherever an export (:class:`hybridocc.export.Export`) does in
+    first use) so that it serves wherever an export (:class:`hybridocc.formats.oracle.Export`) does in
     :mod:`hybridocc.testing`; ``export`` (the Export of an entry of method ``export``)."""
 
     def __init__(self, path, meta):

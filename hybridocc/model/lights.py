@@ -3,7 +3,7 @@
 Conventions (docs/probe_and_lights.md):
 
 * a light's ``direction`` is a float64 unit vector pointing **towards** the light, in the same
-  sense as :func:`hybridocc.probe.texel_directions`;
+  sense as :func:`hybridocc.model.probe.texel_directions`;
 * a light's ``irradiance`` (float64 RGB, >= 0) is the probe radiance integrated over the light's
   cell, ``sum(radiance * solid_angle)`` over the texels assigned to it: the irradiance the
   light delivers to a surface facing it.  A surface with normal n receives
@@ -11,7 +11,7 @@ Conventions (docs/probe_and_lights.md):
 * light directions are the spherical Fibonacci lattice of :func:`fibonacci_directions`;
 * every texel of non-zero solid angle belongs to the light with the largest dot product
   ``tx*lx + ty*ly + tz*lz`` (float64, left to right); ties go to the lowest light index;
-* so the lights' irradiances sum to :func:`hybridocc.probe.probe_integral` within float64
+* so the lights' irradiances sum to :func:`hybridocc.model.probe.probe_integral` within float64
   rounding (both are compensated sums in texel order, see ``_binned_integrals``).
 
 Between 1 and ``MAX_LIGHTS`` = 4096 lights.

@@ -2,7 +2,7 @@
 
 Conventions (docs/probe_and_lights.md):
 
-* world space is right-handed with +Y up (as in :mod:`hybridocc.camera`);
+* world space is right-handed with +Y up (as in :mod:`hybridocc.model.camera`);
 * a texel's *direction* points from the scene **towards** the texel, i.e. where its light comes
   from; it is a float64 unit vector;
 * ``radiance`` is linear RGB, float32, shape (H, W, 3), row 0 is the top of the image;
@@ -133,7 +133,7 @@ class Probe:
 
 def check_probe(probe):
     if not isinstance(probe, Probe):
-        raise ProbeError(f"expected a hybridocc.probe.Probe, got {type(probe).__name__}")
+        raise ProbeError(f"expected a hybridocc.Probe, got {type(probe).__name__}")
 
 
 # ---------------------------------------------------------------------------------------------

@@ -476,7 +476,7 @@ def compare(image_true, image_test, *, layer=None, tolerance=None, max_abs=None,
     if nonfinite not in ("error", "fail"):
         raise ParameterError(f"nonfinite must be 'error' or 'fail', got {nonfinite!r}")
     if tolerance is not None and not isinstance(tolerance, Tolerance):
-        raise ParameterError(f"tolerance must be a hybridocc.compare.Tolerance, got {type(tolerance).__name__}")
+        raise ParameterError(f"tolerance must be a hybridocc.oracle.compare.Tolerance, got {type(tolerance).__name__}")
     base = tolerance if tolerance is not None else default_tolerance(layer, ssao_samples=ssao_samples)
     tol = base.replace(max_abs=max_abs, max_rel=max_rel, max_ulp=max_ulp, position_tolerance=position_tolerance,
                        max_failing_fraction=max_failing_fraction, data_range=data_range)

@@ -21,7 +21,7 @@ Contract (docs/oracle.md, "pytest plugin"):
   report gets a "hybridocc artifacts" section, and the terminal summary lists them.
 
 Loaded through the ``pytest11`` entry point of the hybridocc distribution, or explicitly with
-``-p hybridocc.pytest_plugin`` / ``pytest_plugins = ["hybridocc.pytest_plugin"]``.
+``-p hybridocc.oracle.pytest_plugin`` / ``pytest_plugins = ["hybridocc.oracle.pytest_plugin"]``.
 """
 import re
 from dataclasses import dataclass, field

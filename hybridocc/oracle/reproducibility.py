@@ -11,7 +11,7 @@
   batches, so it costs one more shadow pass).
 
 :func:`verify_manifest` re-renders from a ``manifest.json`` written by
-:func:`hybridocc.output.write_render` and reports, buffer by buffer, whether the bits match.
+:func:`hybridocc.formats.render.write_render` and reports, buffer by buffer, whether the bits match.
 The guarantee and what can break it: docs/reproducibility.md.
 """
 import hashlib

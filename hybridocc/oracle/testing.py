@@ -3,21 +3,21 @@
 Contract (docs/oracle.md, "Testing"):
 
 * :func:`assert_matches_reference(candidate, reference, *, layer, ...) <assert_matches_reference>`
-  compares with :func:`hybridocc.compare.compare` (the layer's default tolerance unless
+  compares with :func:`hybridocc.oracle.compare.compare` (the layer's default tolerance unless
   overridden; NaN or Inf in the candidate fail, they do not raise) and returns the
-  :class:`~hybridocc.compare.Comparison` when it passes.  When it fails it writes
+  :class:`~hybridocc.oracle.compare.Comparison` when it passes.  When it fails it writes
   ``<name>.result.png``, ``<name>.reference.png``, ``<name>.diff.png`` (previews and heat map)
   and ``<name>.exr`` (the lossless ``result``, ``reference`` and ``error`` layers; ``.npz``
   for dtypes EXR cannot hold) into ``artifacts_dir`` and raises :class:`ReferenceMismatch`, an
   AssertionError whose message holds the figures and those paths.
 * Named configurations (:data:`CONFIGURATIONS`) and :func:`reference`: the export
-  (:func:`hybridocc.export.export`) of a configuration, rendered on demand and cached under
+  (:func:`hybridocc.formats.oracle.export`) of a configuration, rendered on demand and cached under
   ``cache_dir/v<OUTPUT_FORMAT_VERSION>/<name>-<key>``, where the key is the SHA-256 of the
   configuration (scene, probe -- by content for files and arrays --, settings except the
   performance-only ``shadow_batch_size``, exported shadow maps) and the output-format version.
   A :class:`Reference` gives the stage outputs (``ref["ao"]``), the exported inputs
   (``ref.inputs["ssao_kernel"]``, ``ref.path`` for foreign loaders) and
-  :meth:`Reference.assert_matches`.  The pytest plugin (:mod:`hybridocc.pytest_plugin`) wraps
+  :meth:`Reference.assert_matches`.  The pytest plugin (:mod:`hybridocc.oracle.pytest_plugin`) wraps
   this in fixtures.
 """
 import hashlib
@@ -147,7 +147,7 @@ def configuration(name=None, *, scene=None, probe=None, probe_layout="auto", set
     settings : RenderSettings, optional
         Replaces the named configuration's settings; ``overrides`` then replace single fields.
     shadow_maps : optional
-        Shadow maps to export (see :func:`hybridocc.export.export`).
+        Shadow maps to export (see :func:`hybridocc.formats.oracle.export`).
     """
     if isinstance(name, RenderSettings):
         name, settings = None, name
@@ -326,7 +326,7 @@ def assert_matches_reference(candidate, reference, *, layer, artifacts_dir=None,
     name : str, optional
         File name stem; default the layer name.
     tolerance : Tolerance, optional; ``tolerance_overrides`` (max_abs=..., position_tolerance=...,
-        ...) override single fields, as for :func:`hybridocc.compare.compare`.
+        ...) override single fields, as for :func:`hybridocc.oracle.compare.compare`.
 
     Returns
     -------

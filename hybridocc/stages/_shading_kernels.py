@@ -1,6 +1,6 @@
 """Numba kernels of the global pass: position reconstruction, noise texture, light loop.
 
-Contract: :mod:`hybridocc.shading` and docs/spec.md ("Global pass").  Per pixel, the lights
+Contract: :mod:`hybridocc.stages.shading` and docs/spec.md ("Global pass").  Per pixel, the lights
 of a batch are visited in index order and added into float64 accumulators, so the sums do not
 depend on the batch size or the thread count (rows are the only parallel axis).
 """

@@ -1,6 +1,6 @@
 """Numba kernels of the local pass: sample tables, SSAO and the edge-aware filter.
 
-Every kernel (the functions the public wrappers in :mod:`hybridocc.ssao` call, after they have
+Every kernel (the functions the public wrappers in :mod:`hybridocc.stages.ssao` call, after they have
 validated the input) takes C-contiguous arrays and scalars, writes into preallocated outputs
 and returns nothing; the helpers they share (view_depth, view_position, ...) return values.  All
 arithmetic is float64 (no fastmath, so no reordering or contraction); outputs are stored as
@@ -86,7 +86,7 @@ def generate_dither_rotations(seed, out):
 def view_depth(z_ndc, near, far):
     """Linear view depth ``d = -z_view`` of an NDC depth; background (exactly 1.0) -> ``far``.
 
-    Same operations as :func:`hybridocc.camera.view_depth_from_ndc` (so the same bits) except
+    Same operations as :func:`hybridocc.model.camera.view_depth_from_ndc` (so the same bits) except
     that the background is pinned to ``far`` exactly instead of ``near*far/(far-(far-near))``.
     """
     if z_ndc == 1.0:

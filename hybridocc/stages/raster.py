@@ -3,7 +3,7 @@
 Contract: docs/rasterization.md (the rules of Direct3D 11 / Vulkan, every remaining choice
 pinned down to the bit).  In short:
 
-* Coordinates: :mod:`hybridocc.camera` (world right-handed +Y up, view down -Z, clip with NDC
+* Coordinates: :mod:`hybridocc.model.camera` (world right-handed +Y up, view down -Z, clip with NDC
   depth in [0, 1], window origin top-left with rows down, pixel centres at +0.5).
 * Every triangle is processed in its canonical corner order (world position, lexicographic),
   so nothing depends on which corner a face lists first or on its winding.

@@ -54,7 +54,7 @@ def noise_shifts(n_lights, *, size=16, seed=0):
 def reconstruct_positions(depth, camera):
     """World positions (H, W, 3) float32 of the pixel centres, from NDC depth and the camera.
 
-    The same view-space reconstruction as the local pass (:func:`hybridocc.ssao.view_positions`),
+    The same view-space reconstruction as the local pass (:func:`hybridocc.stages.ssao.view_positions`),
     then the camera-to-world transform; background pixels land on the far plane.
     """
     depth = np.ascontiguousarray(depth, np.float32)
@@ -94,7 +94,7 @@ def shade_global(scene, gbuffer, camera, lights, *, shadow_resolution=512, shado
     Parameters
     ----------
     scene : Scene, the shadow casters
-    gbuffer : GBuffer, from :func:`hybridocc.raster.rasterize` with ``camera``
+    gbuffer : GBuffer, from :func:`hybridocc.stages.raster.rasterize` with ``camera``
     camera : Camera
     lights : Lights (``directions`` (N, 3), ``irradiance`` (N, 3) float64)
     shadow_resolution : int, shadow-map side R

@@ -16,7 +16,7 @@ per-pixel rotations of the few samples (dithering) are removed afterwards by an 
 Contract
 --------
 * Input depth is the z-buffer: (H, W) NDC depth in [0, 1] (D3D convention, see
-  :mod:`hybridocc.camera`), converted to C-contiguous float32; exactly 1.0 is background,
+  :mod:`hybridocc.model.camera`), converted to C-contiguous float32; exactly 1.0 is background,
   which never occludes and gets ao = 1.
 * Every kernel computes in float64 and stores float32.  Randomness comes only from
   :func:`hybridocc._jit.hash_unit`; results are bit-identical across runs, processes and
@@ -48,7 +48,7 @@ MAX_TILE = 16
 
 def _check_camera(camera):
     if not isinstance(camera, Camera):
-        raise ParameterError(f"camera must be a hybridocc.camera.Camera, got {type(camera).__name__}")
+        raise ParameterError(f"camera must be a hybridocc.model.camera.Camera, got {type(camera).__name__}")
 
 
 def _check_image(name, image, camera):
@@ -147,7 +147,7 @@ def view_positions(depth, camera):
     ----------
     depth : (H, W) array of float
         NDC depth in [0, 1]; (H, W) = ``camera.shape``.
-    camera : hybridocc.camera.Camera
+    camera : hybridocc.model.camera.Camera
 
     Returns
     -------
@@ -177,7 +177,7 @@ def compute_ssao(depth, camera, *, samples=16, radius=0.5, bias=None, tile=4, se
     ----------
     depth : (H, W) array of float
         NDC depth in [0, 1], background exactly 1.0; (H, W) = ``camera.shape``.
-    camera : hybridocc.camera.Camera
+    camera : hybridocc.model.camera.Camera
     samples : int
         Kernel size K, even, in [2, 256] (see :func:`ssao_kernel`).
     radius : float
@@ -247,7 +247,7 @@ def filter_ao(ao_raw, depth, camera, *, tile=4, depth_tolerance=0.05):
         Output of :func:`compute_ssao`; finite.
     depth : (H, W) array of float
         The NDC depth buffer it was computed from.
-    camera : hybridocc.camera.Camera
+    camera : hybridocc.model.camera.Camera
     tile : int
         The dither tile size used for ao_raw, in [1, 16]; tile 1 makes the filter the identity.
     depth_tolerance : float

@@ -92,7 +92,7 @@ def render_truth(scene="default", probe=None, *, settings=None, camera=None, lig
     Parameters
     ----------
     scene : Scene or str
-        A Scene, a built-in scene name, a study scene name (:mod:`hybridocc.study_scenes`) or a mesh file.
+        A Scene, a built-in scene name, a study scene name (:mod:`hybridocc.scenes.study`) or a mesh file.
     probe : Probe, str or None (the built-in default probe)
     settings : TruthSettings, optional; keyword ``overrides`` replace its fields
     camera : Camera, optional; default frames the scene's bounding box like :func:`hybridocc.render`
