@@ -11,38 +11,51 @@ The stages are public too: load_scene / default_scene, load_probe / default_prob
 sample_probe, rasterize, shade_global, compute_ssao, filter_ao, combine.  For testing GPU
 implementations: compare (metrics and comparators), load_export (`hybridocc export` files),
 hybridocc.testing.assert_matches_reference and the pytest plugin (docs/oracle.md).
-The specification is docs/spec.md.
-"""
-from . import testing
-from ._version import __version__
-from .animation import (AnimatedObject, Animation, MeshSequence, ObjectAnimation, get_animation, iter_render_animation,
-                        load_mesh_sequence, render_animation)
-from .errors import HybridoccError, InputFileError, ParameterError, ProbeError, ResourceError, SceneError
-from .formats.animation import write_animation
-from .formats.oracle import load_export
-from .formats.render import read_render, write_render
-from .formats.truth import write_truth
-from .model.camera import Camera, frame_bounds
-from .model.lights import Lights, fibonacci_directions, sample_probe
-from .model.probe import Probe, default_probe, load_probe, probe_integral, uniform_probe
-from .model.scene import Scene, load_scene
-from .oracle.compare import Comparison, Tolerance, compare
-from .pipeline import LAYERS, OUTPUT_FORMAT_VERSION, RenderResult, RenderSettings, combine, render
-from .scenes import default_scene, get_scene
-from .stages.raster import GBuffer, rasterize
-from .stages.shading import shade_global
-from .stages.shadow import fit_light_frames, render_shadow_maps
-from .stages.ssao import compute_ssao, filter_ao
-from .truth import TruthResult, TruthSettings, render_truth
+The specification is docs/spec.md; the package's layers are docs/architecture.md.
 
-__all__ = [
-    "Camera", "frame_bounds", "HybridoccError", "InputFileError", "ParameterError", "ProbeError", "ResourceError",
-    "SceneError", "Lights", "fibonacci_directions", "sample_probe", "LAYERS", "OUTPUT_FORMAT_VERSION",
-    "RenderResult", "RenderSettings", "combine", "render", "Probe", "default_probe", "load_probe",
-    "probe_integral", "uniform_probe", "GBuffer", "rasterize", "Scene", "default_scene", "get_scene",
-    "load_scene", "shade_global", "fit_light_frames", "render_shadow_maps", "compute_ssao", "filter_ao",
-    "read_render", "write_render", "compare", "Comparison", "Tolerance", "load_export",
-    "AnimatedObject", "Animation", "MeshSequence", "ObjectAnimation", "get_animation", "iter_render_animation",
-    "load_mesh_sequence", "render_animation", "write_animation", "TruthResult", "TruthSettings", "render_truth",
-    "write_truth", "testing", "__version__",
-]
+The names are re-exported lazily (PEP 562): ``import hybridocc`` loads nothing heavy, and
+each name imports its module on first use, so the command line starts fast.
+"""
+import importlib
+
+from ._version import __version__
+
+#: public name -> the module (relative to this package) that defines it
+_EXPORTS = {
+    **dict.fromkeys(["AnimatedObject", "Animation", "MeshSequence", "ObjectAnimation", "get_animation",
+                     "iter_render_animation", "load_mesh_sequence", "render_animation"], "animation"),
+    **dict.fromkeys(["HybridoccError", "InputFileError", "ParameterError", "ProbeError", "ResourceError",
+                     "SceneError"], "errors"),
+    "write_animation": "formats.animation", "load_export": "formats.oracle", "read_render": "formats.render",
+    "write_render": "formats.render", "write_truth": "formats.truth",
+    "Camera": "model.camera", "frame_bounds": "model.camera",
+    **dict.fromkeys(["Lights", "fibonacci_directions", "sample_probe"], "model.lights"),
+    **dict.fromkeys(["Probe", "default_probe", "load_probe", "probe_integral", "uniform_probe"], "model.probe"),
+    "Scene": "model.scene", "load_scene": "model.scene",
+    **dict.fromkeys(["Comparison", "Tolerance", "compare"], "oracle.compare"),
+    **dict.fromkeys(["LAYERS", "OUTPUT_FORMAT_VERSION", "RenderResult", "RenderSettings", "combine", "render"],
+                    "pipeline"),
+    "default_scene": "scenes", "get_scene": "scenes", "GBuffer": "stages.raster", "rasterize": "stages.raster",
+    "shade_global": "stages.shading", "fit_light_frames": "stages.shadow", "render_shadow_maps": "stages.shadow",
+    "compute_ssao": "stages.ssao", "filter_ao": "stages.ssao",
+    **dict.fromkeys(["TruthResult", "TruthSettings", "render_truth"], "truth"),
+}
+#: public submodules reachable as attributes
+_MODULES = ("testing", "errors")
+
+__all__ = sorted(_EXPORTS) + ["testing", "__version__"]
+
+
+def __getattr__(name):
+    if name in _EXPORTS:
+        value = getattr(importlib.import_module(f".{_EXPORTS[name]}", __name__), name)
+    elif name in _MODULES:
+        value = importlib.import_module(f".{name}", __name__)
+    else:
+        raise AttributeError(f"module 'hybridocc' has no attribute {name!r}")
+    globals()[name] = value  # later look-ups skip __getattr__
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_EXPORTS) | set(_MODULES))

@@ -19,26 +19,33 @@ import sys
 
 from ..errors import HybridoccError
 
-__all__ = ["COMMANDS", "build_parser", "main"]
+from ._commands import COMMANDS
 
-#: subcommand -> module of this package (imported when the parser is built)
-COMMANDS = {"render": "render", "export": "export", "compare": "compare", "animate": "animate", "truth": "truth", "sweep": "sweep"}
+__all__ = ["COMMANDS", "build_parser", "main"]
 
 
 def _command_module(name):
-    return importlib.import_module(f".{COMMANDS[name]}", __name__)
+    return importlib.import_module(f".{name}", __name__)
 
 
-def build_parser():
+def build_parser(command=None):
+    """The argument parser: every subcommand in full (``command=None``), or only ``command`` in
+    full and the others as one-line entries -- so ``hybridocc --help`` and a subcommand import
+    only what they need."""
     parser = argparse.ArgumentParser(prog="hybridocc", description="Reference renderer for hybrid self shadowing.")
     commands = parser.add_subparsers(dest="command", required=True)
-    for name in COMMANDS:
-        _command_module(name).add_parser(commands)
+    for name, help in COMMANDS.items():
+        if command is None or name == command:
+            _command_module(name).add_parser(commands)
+        else:
+            commands.add_parser(name, help=help, add_help=False)
     return parser
 
 
 def main(argv=None):
-    args = build_parser().parse_args(argv)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    command = next((a for a in argv if not a.startswith("-")), "")  # the subcommand is the first positional
+    args = build_parser(command if command in COMMANDS else "").parse_args(argv)
     try:
         return _command_module(args.command).run(args)
     except HybridoccError as exc:

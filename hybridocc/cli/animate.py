@@ -7,12 +7,13 @@ from ..animation.model import _check_fps
 from ..formats.animation import ANIMATION_MANIFEST_NAME, PREVIEW_NAME, PREVIEWS, _check_out_dir, write_animation
 from ._options import add_settings_options, settings_from_args
 from ._progress import progress_bar
+from ._commands import COMMANDS
 
 
 def add_parser(subparsers):
     """Add the ``animate`` sub-command to ``subparsers`` (from ``parser.add_subparsers``)."""
     parser = subparsers.add_parser(
-        "animate", help="render an animation: per-frame EXR and PNG, an animated GIF preview",
+        "animate", help=COMMANDS["animate"],
         description="Render the frames of an animation with hybrid self shadowing -- the light probe is sampled "
                     "once, every frame is rendered from scratch with one fixed camera -- and write "
                     "DIR/frame_KKKK/{buffers.exr,final.png,manifest.json} per frame, DIR/preview.gif and "

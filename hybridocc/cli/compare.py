@@ -2,6 +2,7 @@
 from ..errors import ParameterError
 from ..io import write_json, write_png
 from ..oracle.compare import compare, load_layers
+from ._commands import COMMANDS
 
 
 def _output_name(path, layer, several):
@@ -14,7 +15,7 @@ def _output_name(path, layer, several):
 def add_parser(subparsers):
     """Add the ``compare`` command to the ``hybridocc`` argument parser's subparsers."""
     parser = subparsers.add_parser(
-        "compare", help="compare a candidate's buffers with a reference; exit 0 pass, 1 fail, 2 bad input",
+        "compare", help=COMMANDS["compare"],
         description="Compare the layers of CANDIDATE with those of REF (each a directory written by hybridocc "
                     "render / export, an EXR file, or a .npy array) and print the figures: max and mean "
                     "absolute error, RMSE, relative RMSE, PSNR, SSIM, max ULP distance, the pixels over the "

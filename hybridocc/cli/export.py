@@ -5,12 +5,13 @@ import sys
 from ..formats.oracle import ORACLE_NAME, export
 from ._options import add_render_options, settings_from_args
 from ._progress import progress_bar
+from ._commands import COMMANDS
 
 
 def add_parser(subparsers):
     """Add the ``export`` command (the render options, ``--shadow-maps``, ``--out``)."""
     parser = subparsers.add_parser(
-        "export", help="render and write every input and stage output a GPU implementation needs",
+        "export", help=COMMANDS["export"],
         description="Render SCENE like 'hybridocc render' and write into DIR the flattened geometry (.npy and "
                     "raw little-endian .bin), camera and per-light shadow matrices, the light list, shadow-map "
                     "parameters and selected maps, the noise texture and tile shifts, the SSAO kernel, dither "

@@ -7,13 +7,14 @@ from ..oracle.reproducibility import verify_manifest
 from ..pipeline import render
 from ._options import add_render_options, settings_from_args
 from ._progress import progress_bar
+from ._commands import COMMANDS
 
 __all__ = ["add_parser", "run"]
 
 
 def add_parser(subparsers):
     parser = subparsers.add_parser(
-        "render", help="render a scene and write buffers.exr, final.png and manifest.json",
+        "render", help=COMMANDS["render"],
         description="Render SCENE lit by a light probe with hybrid self shadowing (shadow-mapped probe "
                     "lights x SSAO) and write DIR/buffers.exr (layers final, global, visibility, ao, ao_raw, "
                     "depth, normal, albedo, position, triangle_id), DIR/final.png and DIR/manifest.json.")

@@ -14,12 +14,13 @@ import sys
 
 from .. import sweep
 from ..errors import ParameterError
+from ._commands import COMMANDS
 
 
 def add_parser(subparsers):
     """Add the ``sweep`` command to the ``hybridocc`` argparse sub-parsers; returns its parser."""
     parser = subparsers.add_parser(
-        "sweep", help="render a spec's entries into a content-addressed store, on Dask; or verify a store",
+        "sweep", help=COMMANDS["sweep"],
         description="Render the entries a sweep SPEC (TOML) names -- the cartesian product of its [axes] or its "
                     "listed [[entries]] -- into the content-addressed store STORE, skipping entries that are "
                     "present and valid and rendering damaged ones again.  Runs on dask.distributed: a local "

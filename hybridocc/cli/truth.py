@@ -5,13 +5,14 @@ from ..formats.truth import write_truth
 from ..truth import LEVELS, TruthSettings, render_truth
 from ._options import add_probe_options, add_scene_argument, add_view_options
 from ._progress import progress_bar
+from ._commands import COMMANDS
 
 
 def add_parser(subparsers):
     """Add the ``truth`` command to the ``hybridocc`` argparse sub-parsers; returns its parser."""
     defaults = TruthSettings()
     parser = subparsers.add_parser(
-        "truth", help="ground truth by ray casting (Embree): the probe's direct light with exact visibility",
+        "truth", help=COMMANDS["truth"],
         description="Render the ground truth of SCENE: direct lighting from the probe with exact visibility by "
                     "Embree ray casting, at level 'lights' (hybridocc's N lights, exact shadows) or 'probe' "
                     "(the probe itself, stratified Monte Carlo).  Writes DIR/buffers.exr in the layer layout "

@@ -73,3 +73,15 @@ def test_bad_probe_texels_are_reported(tmp_path):
     result = subprocess.run([sys.executable, "-m", "hybridocc.cli", "render", "plane", "--probe", "nan.exr", "--quiet",
                              "--out", "o"], capture_output=True, text=True, cwd=tmp_path)
     assert result.returncode == 2 and "NaN" in result.stderr and not (tmp_path / "o").exists()
+
+
+def test_top_level_help_imports_no_renderer():
+    """`hybridocc --help` builds one-line entries only: numba, trimesh and the stages stay unloaded."""
+    import subprocess
+    import sys
+
+    code = ("import sys; from hybridocc.cli import main\ntry:\n    main(['--help'])\nexcept SystemExit:\n    pass\n"
+            "print(sorted(m for m in ('numba', 'trimesh', 'hybridocc.pipeline') if m in sys.modules))")
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert run.stdout.strip().splitlines()[-1] == "[]"
+    assert all(name in run.stdout for name in ("render", "export", "compare", "animate", "truth", "sweep"))
