@@ -13,6 +13,8 @@ import hybridocc as ho
 from hybridocc import _validate as V
 from hybridocc.cli import main
 from hybridocc.errors import HybridoccError, ParameterError
+from hybridocc.stages.shading import noise_texture
+from hybridocc.stages.ssao import dither_rotations, ssao_kernel
 
 BAD_INTS = [2.0, True, "3", None, 1e3, np.float32(4.0)]
 BAD_REALS = [math.nan, math.inf, -math.inf, True, "1.0", None]
@@ -57,6 +59,9 @@ def test_check_seed_accepts_the_largest_seed():
     assert V.check_seed(2**63 - 1) == 2**63 - 1
 
 
+CAM4 = ho.Camera((0, 3, 3), (0, 0, 0), width=4, height=4)
+
+
 # every public entry that takes these parameters, each with one bad value per rule
 ENTRIES = [
     ("RenderSettings(width)", lambda v: ho.RenderSettings(width=v), BAD_INTS),
@@ -84,6 +89,28 @@ ENTRIES = [
     ("compute_ssao(seed)", lambda v: ho.compute_ssao(np.ones((4, 4), np.float32),
                                                       ho.Camera((0, 0, 5), (0, 0, 0), width=4, height=4), seed=v),
      BAD_SEEDS),
+    ("compute_ssao(radius)", lambda v: ho.compute_ssao(np.ones((4, 4), np.float32), CAM4, radius=v), BAD_REALS),
+    ("compute_ssao(tile)", lambda v: ho.compute_ssao(np.ones((4, 4), np.float32), CAM4, tile=v), BAD_INTS + [0, 17]),
+    ("filter_ao(tile)", lambda v: ho.filter_ao(np.ones((4, 4), np.float32), np.ones((4, 4), np.float32), CAM4, tile=v),
+     BAD_INTS + [0]),
+    ("filter_ao(depth_tolerance)", lambda v: ho.filter_ao(np.ones((4, 4), np.float32), np.ones((4, 4), np.float32),
+                                                          CAM4, depth_tolerance=v), BAD_REALS),
+    ("rasterize(tile_size)", lambda v: ho.rasterize(ho.get_scene("plane"), CAM4, tile_size=v), [2.0, True, -1, "8"]),
+    ("rasterize(fill_rule)", lambda v: ho.rasterize(ho.get_scene("plane"), CAM4, fill_rule=v), ["left", None]),
+    ("fit_light_frames(resolution)", lambda v: ho.fit_light_frames(np.array([[0.0, 1.0, 0.0]]),
+                                                                   np.array([[-1.0, -1, -1], [1, 1, 1]]), v),
+     BAD_INTS + [0, 8193]),
+    ("noise_texture(size)", lambda v: noise_texture(size=v), BAD_INTS + [0, 257]),
+    ("noise_texture(seed)", lambda v: noise_texture(seed=v), BAD_SEEDS),
+    ("ssao_kernel(samples)", lambda v: ssao_kernel(v), BAD_INTS + [1, 257]),
+    ("dither_rotations(tile)", lambda v: dither_rotations(tile=v), BAD_INTS + [0]),
+    ("dither_rotations(seed)", lambda v: dither_rotations(seed=v), BAD_SEEDS),
+    ("frame_bounds(width)", lambda v: ho.frame_bounds(np.array([[-1.0, -1, -1], [1, 1, 1]]), v, 8), BAD_INTS + [0]),
+    ("get_animation(fps)", lambda v: ho.get_animation("flag", fps=v), BAD_REALS + [0.0, -24.0, 1e6]),
+    ("render_animation(frames)", lambda v: ho.render_animation("tube", frames=v, width=8, height=8), [-1, 2.5, True]),
+    ("write_animation(exposure)", lambda v: ho.write_animation([], "unused", exposure=v), BAD_REALS + [0.0]),
+    ("write_animation(fps)", lambda v: ho.write_animation([], "unused", fps=v), BAD_REALS + [0.0]),
+    ("render_truth(**overrides)", lambda v: ho.render_truth("plane", **{v: 1}), ["no_such_parameter"]),
     ("render(settings)", lambda v: ho.render("plane", settings=v), ["x", 1, {}]),
     ("render(**overrides)", lambda v: ho.render("plane", **{v: 1}), ["no_such_parameter"]),
 ]
@@ -124,3 +151,8 @@ def test_every_cli_option_refuses_bad_values_with_exit_2(argv, name, tmp_path, c
     assert status == 2
     assert len(err) == 1 and err[0].startswith("hybridocc: error: ") and name in err[0], err
     assert not out.exists()
+
+
+def test_frame_bounds_names_the_image_size_not_the_eye():
+    with pytest.raises(ParameterError, match=r"^width must be an integer in \[1, 16384\], got 0$"):
+        ho.frame_bounds(np.array([[-1.0, -1, -1], [1, 1, 1]]), 0, 8)

@@ -179,7 +179,16 @@ def frame_bounds(bounds, width=640, height=480, *, fov_y=40.0, azimuth=30.0, ele
     bounds : (2, 3) array_like
         Minimum and maximum corner of the scene box.
     """
-    bounds = np.asarray(bounds, np.float64)
+    width, height = check_image_size(width, height)
+    fov_y = check_real("fov_y (degrees)", fov_y, 0.0, 179.0, lo_open=True, hi_open=True)
+    azimuth, elevation = check_real("azimuth", azimuth), check_real("elevation", elevation, -90.0, 90.0)
+    margin = check_real("margin", margin, 0.0, lo_open=True)
+    try:
+        bounds = np.asarray(bounds, np.float64)
+    except (TypeError, ValueError):
+        bounds = None
+    if bounds is None or bounds.shape != (2, 3) or not np.isfinite(bounds).all():
+        raise ParameterError(f"bounds must be a (2, 3) array of finite numbers, got {bounds!r}")
     centre = bounds.mean(axis=0)
     az, el = float(smath.radians(azimuth)), float(smath.radians(elevation))
     sin, cos = smath.sin, smath.cos

@@ -64,12 +64,6 @@ def render_digests(result, *, shadow_maps=True):
     return digests
 
 
-def camera_from_manifest(entry):
-    """The :class:`Camera` recorded in a manifest's ``camera`` entry (floats round-trip exactly)."""
-    return Camera(tuple(entry["eye"]), tuple(entry["target"]), tuple(entry["up"]), entry["fov_y"], entry["near"],
-                  entry["far"], entry["width"], entry["height"])
-
-
 def settings_from_manifest(entry):
     """The :class:`RenderSettings` recorded in a manifest (unknown keys are an error)."""
     known = {f.name for f in fields(RenderSettings)}
@@ -135,7 +129,7 @@ def verify_manifest(path, *, progress=None):
                      f"this hybridocc writes {OUTPUT_FORMAT_VERSION}: differences are expected (CHANGELOG.md)")
     probe = None if probe_source == "builtin:default" else probe_source
     result = render(scene, probe, settings=settings_from_manifest(manifest["settings"]),
-                    camera=camera_from_manifest(manifest["camera"]), probe_layout=inputs["probe"].get("layout", "auto"),
+                    camera=Camera.from_dict(manifest["camera"]), probe_layout=inputs["probe"].get("layout", "auto"),
                     progress=progress)
     for what in ("scene", "probe"):
         for key in ("file_sha256", "geometry_sha256", "radiance_sha256"):
