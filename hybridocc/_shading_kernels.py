@@ -87,7 +87,8 @@ def accumulate_lights(position, normal, covered, directions, irradiance, weight,
                 if 0 <= tx < res and 0 <= ty < res:
                     # the test sits behind the occluder (paper, Fig. 1): a constant part, plus the
                     # depth a plane at this slope gains over the half texel diagonal and the noise
-                    tan_l = np.sqrt(1.0 - cos_l * cos_l) / cos_l
+                    cos_b = min(cos_l, 1.0)  # a float32 normal can give c > 1 by rounding: sqrt(<0) = NaN
+                    tan_l = np.sqrt(1.0 - cos_b * cos_b) / cos_b
                     bias = texel_size[b] * (bias_texels + (HALF_TEXEL_DIAGONAL + noise_radius) * tan_l) / depth_range[b]
                     if zs - bias > np.float64(maps[b, ty, tx]):
                         visible = 0.0

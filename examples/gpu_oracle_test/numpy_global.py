@@ -65,7 +65,8 @@ def shade_global(inputs):
         ty = np.floor(xyz[..., 1] + radius * offset[..., 1]).astype(np.int64)
         inside = (tx >= 0) & (tx < res) & (ty >= 0) & (ty < res)
         with np.errstate(divide="ignore", invalid="ignore"):
-            tan = np.sqrt(f(1) - cos * cos) / cos
+            cos_b = np.minimum(cos, f(1))  # clamped: c > 1 by rounding would give NaN
+            tan = np.sqrt(f(1) - cos_b * cos_b) / cos_b
             bias = texel[light] * (bias_texels + (half_diagonal + radius) * tan) / depth_range[light]
         stored = maps[light][np.clip(ty, 0, res - 1), np.clip(tx, 0, res - 1)]
         lit = np.where(inside & (xyz[..., 2] - bias > stored), f(0), f(1))

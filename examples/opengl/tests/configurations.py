@@ -1,0 +1,93 @@
+"""The configurations the client is tested on: three scenes at two resolutions.
+
+Sizes are small enough for Mesa llvmpipe on 2 shared cores.  Every map is exported
+(``shadow_maps="all"``) so the lookup can be tested on the oracle's own maps.  The SSAO radius
+is 10 % of the scene's bounding-box diagonal (the default 3 % is about a pixel at these sizes,
+where AO is all ones and would test nothing).
+"""
+from pathlib import Path
+
+DATA = Path(__file__).resolve().parents[3] / "data"
+
+SCENES = {
+    "default": dict(scene="default", ssao_radius=0.94),
+    "fins": dict(scene="fins", ssao_radius=0.42),
+    "courtyard": dict(scene=str(DATA / "courtyard.glb"), ssao_radius=0.6),
+}
+SIZES = {
+    "96x72": dict(width=96, height=72, lights=16, shadow_resolution=128, ssao_samples=16),
+    "160x120": dict(width=160, height=120, lights=32, shadow_resolution=256, ssao_samples=16),
+}
+CONFIGS = {f"{s}-{z}": (s, z) for s in SCENES for z in SIZES}
+
+
+def reference(factory, name):
+    """``hybridocc_reference`` (the plugin's fixture) of one of :data:`CONFIGS`."""
+    scene, size = CONFIGS[name]
+    fields = dict(SCENES[scene])
+    return factory(scene=fields.pop("scene"), shadow_maps="all", **SIZES[size], **fields)
+
+
+# --------------------------------------------------------------------------------------------
+# "edges": squares whose edges run exactly through pixel centres, for the fill rule
+# --------------------------------------------------------------------------------------------
+EDGES_SIZE = dict(width=96, height=72, lights=4, shadow_resolution=64, ssao_samples=8)
+BOX = ((-1.0, -1.0, -1.0), (1.0, 1.0, 1.0))
+
+
+def _scene(vertices, faces, name):
+    import numpy as np
+
+    import hybridocc
+
+    v = np.asarray(vertices, np.float32)
+    n = np.zeros_like(v)
+    n[:, 2] = 1.0
+    return hybridocc.Scene(v, np.asarray(faces, np.int32), n, np.full_like(v, 0.5), name)
+
+
+def _corners():
+    """The 8 corners of BOX, held by zero-area triangles (which draw nothing): they fix the
+    bounding box, so the automatic framing, without covering a pixel."""
+    import itertools
+
+    corners = [tuple(BOX[k][i] for i, k in enumerate(bits)) for bits in itertools.product((0, 1), repeat=3)]
+    return corners, [(i, i, (i + 1) % 8) for i in range(8)]
+
+
+def box_scene():
+    corners, faces = _corners()
+    return _scene(corners, faces + [(0, 1, 3)], "edges-box")  # one real face: a scene needs one
+
+
+def edges_scene(camera):
+    """Squares of 6 x 6 pixel centres, edges on pixel-centre rows and columns of ``camera``
+    (the export of :func:`box_scene`: same box, same framing), at the view depth of the box's
+    centre, facing the camera.  Each square's silhouette runs through 20 pixel centres; the
+    fill rule decides which of them are covered."""
+    import numpy as np
+
+    par = camera.meta["parameters"]["camera"]
+    w, h, p00, p11 = par["width"], par["height"], par["p00"], par["p11"]
+    v2w = camera["camera_view_to_world"]
+    d = float(np.linalg.norm(np.asarray(par["eye"]) - np.asarray(par["target"])))
+    corners, faces = _corners()
+    verts = list(corners)
+    for r0 in range(h // 2 - 10, h // 2 + 6, 8):
+        for c0 in range(w // 2 - 14, w // 2 + 10, 8):
+            quad = []
+            for r, c in ((r0, c0), (r0, c0 + 5), (r0 + 5, c0 + 5), (r0 + 5, c0)):
+                xn, yn = 2.0 * (c + 0.5) / w - 1.0, 1.0 - 2.0 * (r + 0.5) / h
+                view = np.array([xn * d / p00, yn * d / p11, -d, 1.0])
+                quad.append(len(verts))
+                verts.append(tuple(v2w @ view))
+            faces += [(quad[0], quad[1], quad[2]), (quad[0], quad[2], quad[3])]
+    scene = _scene(verts, faces, "edges")
+    assert np.all(np.asarray(scene.bounds) == np.asarray(BOX, np.float32)), "the squares left the box"
+    return scene
+
+
+def edges_reference(factory):
+    """``hybridocc_reference`` of the edges scene (two exports: the box alone gives the camera)."""
+    camera = factory(scene=box_scene(), **EDGES_SIZE).inputs
+    return factory(scene=edges_scene(camera), shadow_maps="all", **EDGES_SIZE)

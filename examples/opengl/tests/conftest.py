@@ -1,0 +1,61 @@
+"""This project's test set-up: the client on the path, a GL context or a named skip, a frame cache."""
+import sys
+from pathlib import Path
+
+import pytest
+
+HERE = Path(__file__).resolve().parent
+sys.path[:0] = [str(HERE.parent), str(HERE)]
+
+from hybridocc_gl import Inputs, Renderer, context_unavailable, create_context  # noqa: E402
+
+import configurations  # noqa: E402
+
+
+@pytest.fixture(scope="session")
+def gl_context():
+    """A headless OpenGL 4.3 context; the test is skipped, with the reason, where there is none."""
+    reason = context_unavailable()
+    if reason is not None:
+        pytest.skip(reason)
+    return create_context()
+
+
+_RENDERERS = {}
+_FRAMES = {}
+
+
+@pytest.fixture(scope="session")
+def renderer(gl_context):
+    """``renderer(bugs=())``: one compiled Renderer per set of seeded bugs, shared by the session."""
+    def get(bugs=()):
+        key = frozenset(bugs)
+        if key not in _RENDERERS:
+            _RENDERERS[key] = Renderer(gl_context, bugs=key)
+        return _RENDERERS[key]
+    return get
+
+
+@pytest.fixture
+def config_reference(hybridocc_reference):
+    """``config_reference(name)``: the oracle's export of a configuration of configurations.py."""
+    def get(name):
+        if name == "edges":
+            return configurations.edges_reference(hybridocc_reference)
+        return configurations.reference(hybridocc_reference, name)
+    return get
+
+
+@pytest.fixture
+def frame(config_reference, renderer):
+    """``frame(name, bugs=())`` -> (reference, inputs, the client's whole frame, its shadow maps)."""
+    def get(name, bugs=()):
+        ref = config_reference(name)
+        key = (str(ref.path), frozenset(bugs))
+        if key not in _FRAMES:
+            r = renderer(bugs)
+            inp = Inputs.from_export(ref.inputs)
+            _FRAMES[key] = (inp, r.render(inp), r.shadow_maps(inp, ref.inputs["shadow_map_indices"]))
+        inp, out, maps = _FRAMES[key]
+        return ref, inp, out, maps
+    return get
