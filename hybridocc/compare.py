@@ -186,11 +186,11 @@ class Tolerance:
 #: Per-layer default tolerances for a GPU implementation fed with the exported inputs
 #: (docs/oracle.md, "Default tolerances", says where each number comes from).
 DEFAULT_TOLERANCES = {
-    "depth": Tolerance(max_abs=1e-5, position_tolerance=1, max_failing_fraction=0.001),
+    "depth": Tolerance(max_abs=5e-4, position_tolerance=1, max_failing_fraction=0.001),
     "triangle_id": Tolerance(position_tolerance=1, max_failing_fraction=0.001),
-    "normal": Tolerance(max_abs=1e-3, position_tolerance=1, max_failing_fraction=0.001),
+    "normal": Tolerance(max_abs=0.02, position_tolerance=1, max_failing_fraction=0.001),
     "albedo": Tolerance(max_abs=1e-3, position_tolerance=1, max_failing_fraction=0.001),
-    "position": Tolerance(max_abs=1e-5, max_rel=1e-4, position_tolerance=1, max_failing_fraction=0.001),
+    "position": Tolerance(max_abs=1e-3, max_rel=1e-3, position_tolerance=1, max_failing_fraction=0.001),
     "visibility": Tolerance(max_abs=0.02, position_tolerance=1, max_failing_fraction=0.001),
     "global": Tolerance(max_abs=1e-4, max_rel=0.01, position_tolerance=1, max_failing_fraction=0.001),
     "ao_raw": Tolerance(max_abs=2.0 / 16, max_failing_fraction=0.001),

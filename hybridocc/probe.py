@@ -25,8 +25,9 @@ Conventions (docs/probe_and_lights.md):
 * the probe's integral over the sphere is defined as ``sum(radiance * solid_angle)`` over texels
   (:func:`probe_integral`): this quadrature, nothing else, is what the lights must conserve.
 
-Transcendentals (sin, cos, atan2) are NumPy's, evaluated in float64 when directions or solid angles
-are built (and once when the default probe is built); every later step only adds and multiplies,
+Transcendentals (sin, cos) go through the C library (:mod:`hybridocc._setup_math`), in float64,
+when directions or solid angles are built (and once when the default probe is built; only
+:func:`lookup` uses NumPy's arctan2); every later step only adds and multiplies,
 and sums run in a fixed order (:func:`probe_integral`).
 """
 import os

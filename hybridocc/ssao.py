@@ -113,8 +113,8 @@ def ssao_kernel(samples=16, *, seed=0):
 
     Sample i < K/2 is a direction rejection-sampled from the cube [-1, 1)^3 inside the unit
     ball with counters ``(seed, KERNEL_STREAM + i, attempt, axis)``, normalised, times the
-    radius ``u**2`` (u uniform in [0, 1) from axis 3 of the accepted attempt); sample
-    ``i + K/2`` is its exact negative.  Mean radius 1/3 (a uniform ball would give 3/4).
+    radius ``0.1 + 0.9 u**2`` (u uniform in [0, 1) from axis 3 of the accepted attempt); sample
+    ``i + K/2`` is its exact negative.  Mean radius 0.4 (a uniform ball would give 3/4).
 
     Parameters
     ----------
