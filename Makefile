@@ -13,17 +13,19 @@ $(VENV)/.installed: pyproject.toml | $(BIN)/python
 	touch $@
 
 $(VENV)/.installed-test: pyproject.toml | $(BIN)/python
-	$(BIN)/python -m pip install --quiet -e '.[test,truth]'
+	$(BIN)/python -m pip install --quiet -e '.[test,truth,gl]'
 	touch $@
 
 demo: $(VENV)/.installed  ## render the built-in default scene into out/
 	$(BIN)/hybridocc render --out out
 
-test: $(VENV)/.installed-test  ## the whole suite, slow checks included
+test: $(VENV)/.installed-test  ## the whole suite, slow checks included, and the OpenGL client's tests
 	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest examples/opengl
 
 test-fast: $(VENV)/.installed-test  ## the suite without the slow checks
 	$(BIN)/python -m pytest -m "not slow"
+	$(BIN)/python -m pytest examples/opengl
 
 bench: $(VENV)/.installed  ## per-stage frame, rasterizer and animation times into benchmarks/results/
 	$(BIN)/python benchmarks/bench_frame.py

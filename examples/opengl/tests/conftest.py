@@ -1,4 +1,5 @@
 """This project's test set-up: the client on the path, a GL context or a named skip, a frame cache."""
+import os
 import sys
 from pathlib import Path
 
@@ -21,15 +22,22 @@ def gl_context():
     return create_context()
 
 
+def _env_bugs():
+    return [b for b in os.environ.get("HYBRIDOCC_GL_BUG", "").split(",") if b]
+
+
 _RENDERERS = {}
 _FRAMES = {}
 
 
 @pytest.fixture(scope="session")
 def renderer(gl_context):
-    """``renderer(bugs=())``: one compiled Renderer per set of seeded bugs, shared by the session."""
-    def get(bugs=()):
-        key = frozenset(bugs)
+    """``renderer(bugs=None)``: one compiled Renderer per set of seeded bugs, shared by the session.
+
+    ``bugs=None`` is the client as configured: correct, or with the bugs named in
+    $HYBRIDOCC_GL_BUG (``HYBRIDOCC_GL_BUG=bias_halved pytest`` shows the suite catching one)."""
+    def get(bugs=None):
+        key = frozenset(_env_bugs() if bugs is None else bugs)
         if key not in _RENDERERS:
             _RENDERERS[key] = Renderer(gl_context, bugs=key)
         return _RENDERERS[key]
@@ -49,9 +57,10 @@ def config_reference(hybridocc_reference):
 @pytest.fixture
 def frame(config_reference, renderer):
     """``frame(name, bugs=())`` -> (reference, inputs, the client's whole frame, its shadow maps)."""
-    def get(name, bugs=()):
+    def get(name, bugs=None):
         ref = config_reference(name)
-        key = (str(ref.path), frozenset(bugs))
+        bugs = frozenset(_env_bugs() if bugs is None else bugs)
+        key = (str(ref.path), bugs)
         if key not in _FRAMES:
             r = renderer(bugs)
             inp = Inputs.from_export(ref.inputs)
