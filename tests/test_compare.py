@@ -1,7 +1,5 @@
 """hybridocc.compare: figures, ULP distances, the position-tolerant test, heat map, CLI."""
-import argparse
 import json
-import sys
 
 import numpy as np
 import pytest
@@ -10,9 +8,9 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 from hybridocc.compare import (DEFAULT_TOLERANCES, FAILING_COLOUR, NONFINITE_COLOUR, TOLERATED_COLOUR, VIRIDIS,
-                               NonFiniteError, Tolerance, add_compare_parser, compare, default_tolerance, diff_image,
-                               preview_image, run_compare, ulp_distance)
-from hybridocc.errors import HybridoccError, ParameterError
+                               NonFiniteError, Tolerance, compare, default_tolerance, diff_image, preview_image,
+                               ulp_distance)
+from hybridocc.errors import ParameterError
 from hybridocc.pipeline import LAYERS
 
 SMALL = dict(width=64, height=48, lights=8, shadow_resolution=64, ssao_samples=8)
@@ -155,12 +153,18 @@ def test_shadow_maps_of_another_fill_rule_pass_the_default_tolerance():
     gbuffer = ho.rasterize(scene, camera)
     passes = {rule: ho.shade_global(scene, gbuffer, camera, lights, shadow_resolution=settings.shadow_resolution,
                                     fill_rule=rule) for rule in ("top-left", "bottom-right")}
+    frames = ho.fit_light_frames(lights.directions, scene.bounds, settings.shadow_resolution)
+    maps = {rule: ho.render_shadow_maps(scene, frames, fill_rule=rule) for rule in ("top-left", "bottom-right")}
+    assert (maps["top-left"] != maps["bottom-right"]).any()  # the premise: the rule changes some texels
     for layer, attribute in (("visibility", "visibility"), ("global", "image")):
         ref, other = (getattr(passes[rule], attribute) for rule in ("top-left", "bottom-right"))
+        differ = np.argwhere((ref != other).reshape(ref.shape[:2] + (-1,)).any(axis=-1))
+        assert len(differ) >= 1, "the other rule's maps must change a shaded pixel, or this tests nothing"
         strict = compare(ref, other, layer=layer, position_tolerance=0, max_failing_fraction=0)
+        assert not strict  # without the position tolerance those pixels fail (1 of 19200 when written)
         tolerant = compare(ref, other, layer=layer, max_failing_fraction=0)
         assert tolerant, (strict.summary(), tolerant.summary())
-        assert tolerant.over_threshold == strict.failing  # (1 pixel of 19200 when this was written)
+        assert tolerant.failing == 0 and tolerant.over_threshold == strict.failing >= 1
 
 
 def test_failing_fraction_decides():
@@ -272,14 +276,10 @@ def test_previews_of_every_layer(sphere, layer):
 
 
 def cli(argv):
-    """What hybridocc's main does with the compare command (HybridoccError -> one line, status 2)."""
-    parser = argparse.ArgumentParser(prog="hybridocc")
-    add_compare_parser(parser.add_subparsers(dest="command", required=True))
-    try:
-        return run_compare(parser.parse_args(["compare", *argv]))
-    except HybridoccError as exc:
-        print(f"hybridocc: error: {exc}", file=sys.stderr)
-        return 2
+    """``hybridocc compare ARGV`` through the real entry point, hybridocc.cli.main."""
+    from hybridocc.cli import main
+
+    return main(["compare", *argv])
 
 
 @pytest.fixture(scope="module")

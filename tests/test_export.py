@@ -5,15 +5,14 @@ the parameters of oracle.json) and feed hybridocc's own stage functions and kern
 each stage output must come back bit for bit.  That is the promise to a GPU implementation:
 these inputs are all it needs.
 """
-import argparse
 import json
 
 import numpy as np
 import pytest
 
 from hybridocc.errors import InputFileError, ParameterError
-from hybridocc.export import (DESCRIPTIONS, ORACLE_NAME, add_export_parser, default_shadow_map_indices, export,
-                              load_export, parse_shadow_maps, run_export)
+from hybridocc.export import (DESCRIPTIONS, ORACLE_NAME, default_shadow_map_indices, export, load_export,
+                              parse_shadow_maps)
 from hybridocc.io import buffer_digest, read_exr, read_json
 from hybridocc.pipeline import LAYERS, OUTPUT_FORMAT_VERSION
 
@@ -230,34 +229,55 @@ def test_bad_shadow_map_lists_are_refused(text):
 # ------------------------------------------------------------------------------ CLI
 
 
-def parse(argv):
-    parser = argparse.ArgumentParser(prog="hybridocc")
-    add_export_parser(parser.add_subparsers(dest="command", required=True))
-    return parser.parse_args(argv)
-
-
 def test_cli_export_writes_the_chosen_maps(tmp_path):
+    from hybridocc.cli import main
+
     out = tmp_path / "e"
-    assert run_export(parse(["export", "sphere", *CLI_SMALL, "--shadow-maps", "3,1", "--out", str(out)])) == 0
+    assert main(["export", "sphere", *CLI_SMALL, "--shadow-maps", "3,1", "--out", str(out), "--quiet"]) == 0
     exp = load_export(out)
     assert list(exp["shadow_map_indices"]) == [1, 3] and exp["shadow_maps"].shape == (2, 64, 64)
     assert exp.parameters["scene"]["name"] == "sphere" and exp.settings.width == 64
 
 
-def test_cli_export_accepts_every_render_option_with_the_same_default():
-    from hybridocc.cli import build_parser
+def test_every_cli_render_option_reaches_the_render_and_the_export(tmp_path):
+    """Each option of `hybridocc render` / `export`, given a non-default value, is the value the
+    render used (its manifest / oracle.json), and shows in the output where it can."""
+    import json
 
-    commands = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
-    render = commands.choices["render"]
-    parser = argparse.ArgumentParser()
-    export_parser = add_export_parser(parser.add_subparsers())
-    options = {s for a in export_parser._actions for s in a.option_strings}
-    wanted = {s for a in render._actions for s in a.option_strings} - {"-h", "--help", "--verify"}
-    assert wanted <= options, wanted - options
-    defaults = {a.dest: a.default for a in export_parser._actions}
-    for action in render._actions:
-        if action.option_strings and action.dest not in ("out", "help", "verify"):
-            assert defaults[action.dest] == action.default, action.dest
+    from hybridocc.cli import main
+    from hybridocc.probe import save_probe, uniform_probe
+
+    probe = tmp_path / "p.exr"
+    save_probe(probe, uniform_probe(0.5, width=16))
+    options = {"--lights": ("lights", 6), "--shadow-res": ("shadow_resolution", 48), "--width": ("width", 40),
+               "--height": ("height", 30), "--ssao-samples": ("ssao_samples", 6), "--ssao-radius": ("ssao_radius", 0.3),
+               "--shadow-bias": ("shadow_bias", 0.5), "--noise-radius": ("noise_radius", 0.75), "--seed": ("seed", 3)}
+    from hybridocc import RenderSettings
+
+    defaults = RenderSettings()
+    assert all(getattr(defaults, field) != value for field, value in options.values())  # all non-default
+    argv = ["sphere", "--probe", str(probe), "--probe-layout", "latlong", "--quiet"]
+    for flag, (_, value) in options.items():
+        argv += [flag, str(value)]
+    assert main(["render", *argv, "--out", str(tmp_path / "r")]) == 0
+    assert main(["export", *argv, "--out", str(tmp_path / "e")]) == 0
+    manifest = json.loads((tmp_path / "r" / "manifest.json").read_text())
+    exp = load_export(tmp_path / "e")
+    for field, value in options.values():
+        assert manifest["settings"][field] == value, field
+        assert getattr(exp.settings, field) == value, field
+    for inputs in (manifest["inputs"], exp.meta["inputs"]):
+        assert inputs["probe"]["layout"] == "latlong" and inputs["probe"]["shape"] == [8, 16, 3]
+        assert inputs["scene"]["name"] == "sphere"
+    # where the values show in the output: image size, number of lights, map size, kernel size,
+    # the probe's energy (a uniform probe of radiance 0.5 delivers 4 pi 0.5 in all), the radius
+    assert exp.outputs["final"].shape == (30, 40, 3)
+    assert exp["light_irradiance"].shape == (6, 3)
+    np.testing.assert_allclose(exp["light_irradiance"].sum(axis=0), 4 * np.pi * 0.5, rtol=1e-12)
+    assert exp["ssao_kernel"].shape == (6, 3) and exp.parameters["ssao"]["radius"] == 0.3
+    np.testing.assert_allclose(exp["shadow_texel_size"] * 48, exp["shadow_windows"][:, 1] - exp["shadow_windows"][:, 0])
+    assert exp.parameters["shadow"]["bias_texels"] == 0.5 and exp.parameters["shadow"]["noise_radius"] == 0.75
+    assert exp.parameters["noise"]["seed"] == 3 and exp.parameters["ssao"]["seed"] == 3
 
 
 @pytest.mark.parametrize("argv, message", [
@@ -266,12 +286,13 @@ def test_cli_export_accepts_every_render_option_with_the_same_default():
     (["sphere", "--ssao-samples", "5"], "even"),
     (["missing.obj"], "not found"),
 ])
-def test_cli_bad_input_raises_and_writes_nothing(tmp_path, argv, message):
-    from hybridocc.errors import HybridoccError
+def test_cli_bad_input_exits_2_with_one_line_and_writes_nothing(tmp_path, capsys, argv, message):
+    from hybridocc.cli import main
 
     out = tmp_path / "never"
-    with pytest.raises(HybridoccError, match=message):
-        run_export(parse(["export", *CLI_SMALL, *argv, "--out", str(out)]))
+    assert main(["export", *CLI_SMALL, *argv, "--out", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("hybridocc: error: ") and message in err[0]
     assert not out.exists()
 
 

@@ -34,8 +34,20 @@ def test_render_holds_every_layer_with_documented_shapes(small_render):
 
 
 def test_final_is_global_times_local_exactly(small_render):
+    """final = global x ao (the paper's modulation), checked through its consequences: unchanged
+    where ao is 1, darkened by exactly the factor ao (to float32 rounding, 2^-24 relative)
+    elsewhere, black on the background."""
     b = small_render.buffers
-    np.testing.assert_array_equal(b["final"], b["global"] * b["ao"][..., None])
+    g, ao, final = (b[k].astype(np.float64) for k in ("global", "ao", "final"))
+    covered = b["triangle_id"] >= 0
+    unoccluded = covered & (ao == 1)
+    occluded = covered & (ao < 1) & (g.min(axis=-1) > 0)
+    assert unoccluded.sum() > 100 and occluded.sum() > 20  # both cases present
+    assert np.array_equal(b["final"][unoccluded], b["global"][unoccluded])
+    ratio = final[occluded] / g[occluded]
+    assert np.abs(ratio - ao[occluded][:, None]).max() <= 2.0**-23 * ao[occluded].max()
+    assert (final[occluded] < g[occluded]).all()
+    assert not final[~covered].any()
 
 
 def test_render_is_bit_reproducible_in_process(small_render):

@@ -133,4 +133,9 @@ def test_the_example_project_passes(inner, shared_cache):
         shutil.copy(file, inner.path / file.name)
     result = inner.runpytest(*PLUGIN, f"--hybridocc-cache={shared_cache}", "-rP")
     result.assert_outcomes(passed=3)
-    result.stdout.fnmatch_lines(["*over threshold * before the position tolerance, 0 after*"])
+    # the global-pass test prints its summary: some pixel over the threshold (a number >= 1, so
+    # that this does not also match "0 pixels"), none failing after the position tolerance
+    import re
+
+    assert re.search(r"over threshold [1-9][0-9]* pixels? .*before the position tolerance, 0 after",
+                     result.stdout.str()), result.stdout.str()

@@ -200,8 +200,12 @@ def test_default_probe_parameters():
     top = rad[0, 0]
     horizon = rad[probe.height // 2 - 1, 0]
     assert top[2] > top[0] and horizon.sum() > top.sum()            # bluish, brighter at the horizon
-    np.testing.assert_allclose(P.SKY_ZENITH, (0.2, 0.36, 0.72))
-    np.testing.assert_allclose(P.SKY_HORIZON, (1.08, 1.14, 1.2))
+    # every sky texel is the documented blend, with the documented colours (probe_and_lights.md):
+    # (1 - w) horizon + w zenith, w = sqrt(y), zenith (0.2, 0.36, 0.72), horizon (1.08, 1.14, 1.2)
+    sky = (d[..., 1] >= 0) & (rad[..., 0] < 50)
+    w = np.sqrt(d[..., 1][sky])[:, None]
+    expected = (1 - w) * np.array([1.08, 1.14, 1.2]) + w * np.array([0.2, 0.36, 0.72])
+    np.testing.assert_allclose(rad[sky], expected, rtol=1e-6)
     # the sun: brightest texels, around the sun direction, integral independent of resolution
     sun = rad[..., 0] > 50
     s = sun_direction()
@@ -210,7 +214,7 @@ def test_default_probe_parameters():
     assert np.all(d[sun] @ s >= np.cos(np.radians(2.5)))
     assert np.argmax(rad[..., 0]) in np.flatnonzero(sun.ravel())
     disc = 2 * np.pi * (1 - np.cos(np.radians(2.5)))
-    np.testing.assert_allclose((rad[sun] * omega[sun][:, None]).sum(axis=0), np.array(P.SUN_RADIANCE) * disc,
+    np.testing.assert_allclose((rad[sun] * omega[sun][:, None]).sum(axis=0), 360 * np.array([1.0, 0.93, 0.82]) * disc,
                                rtol=1e-6)
     # on an upward plane the sun gives very roughly half the irradiance
     up = omega * np.maximum(d[..., 1], 0)
