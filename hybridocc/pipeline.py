@@ -32,7 +32,7 @@ from .shadow import check_resolution, default_batch_size
 from .ssao import compute_ssao, filter_ao
 
 #: bumped whenever any output bit of a given configuration changes (see CHANGELOG.md)
-OUTPUT_FORMAT_VERSION = 2
+OUTPUT_FORMAT_VERSION = 3
 
 #: the buffers of a render, in the order they are written
 LAYERS = ("final", "global", "visibility", "ao", "ao_raw", "depth", "normal", "albedo", "position", "triangle_id")
