@@ -52,15 +52,12 @@ def layer_table(refs, ctx):
         res = checks.all_layers(ref, whole, maps)
         res_fed = {k: checks.compare(ref[k], fed[k], layer=k, ssao_samples=ref.settings.ssao_samples)
                    for k in ("position", "visibility", "global", "ao_raw", "ao", "final")}
-        n = ref["depth"].size
         for layer, c in res.items():
             row = rows.setdefault(layer, {"max": 0.0, "over": 0.0, "fail": 0.0, "fed": None, "ok": True})
-            size = c.over_threshold / max(c.over_threshold_fraction, 1e-300) if c.over_threshold else n
             row["max"] = max(row["max"], c.max_abs_error)
             row["over"] = max(row["over"], c.over_threshold_fraction)
             row["fail"] = max(row["fail"], c.failing_fraction)
             row["ok"] &= bool(c)
-            del size
             if layer in res_fed:
                 f = res_fed[layer]
                 row["fed"] = max(row["fed"] or 0.0, f.max_abs_error)
