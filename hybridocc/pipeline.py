@@ -34,7 +34,7 @@ from .stages.shadow import MAX_SHADOW_RESOLUTION, default_batch_size
 from .stages.ssao import MAX_SAMPLES, MAX_TILE, compute_ssao, filter_ao
 
 #: bumped whenever any output bit of a given configuration changes (see CHANGELOG.md)
-OUTPUT_FORMAT_VERSION = 2
+OUTPUT_FORMAT_VERSION = 3
 
 #: the buffers of a render, in the order they are written
 LAYERS = ("final", "global", "visibility", "ao", "ao_raw", "depth", "normal", "albedo", "position", "triangle_id")
