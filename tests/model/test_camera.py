@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import hybridocc as ho
-from hybridocc.model.camera import look_at
+from hybridocc.model.camera import look_at, view_depth_from_ndc
 
 
 def _ndc(camera, world):
@@ -47,7 +47,7 @@ def test_a_point_projects_where_the_window_convention_says():
     np.testing.assert_allclose(_ndc(cam, (0.0, 0.0, 4.0))[2], 0.0, atol=1e-15)
     np.testing.assert_allclose(_ndc(cam, (0.0, 0.0, -5.0))[2], 1.0, rtol=1e-15)
     np.testing.assert_allclose(_ndc(cam, (3.0, 3.0, 2.0))[:2], [1.0, 1.0], rtol=1e-15)
-    np.testing.assert_allclose(ho.camera.view_depth_from_ndc(40 / 45, 1.0, 10.0), 5.0, rtol=1e-14)
+    np.testing.assert_allclose(view_depth_from_ndc(40 / 45, 1.0, 10.0), 5.0, rtol=1e-14)
 
 
 def test_view_to_world_inverts_the_view():
