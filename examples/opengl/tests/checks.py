@@ -1,6 +1,6 @@
 """What this project's tests demand of each layer, beside hybridocc's default tolerances.
 
-Layers of the oracle's render (depth ... final) use ``hybridocc.compare.DEFAULT_TOLERANCES``
+Layers of the oracle's render (depth ... final) use ``hybridocc.oracle.compare.DEFAULT_TOLERANCES``
 (through ``assert_matches_reference``).  Three checks have no default there and are ours:
 
 * ``coverage``: which pixels are covered (triangle_id >= 0), exact.  Coverage is integer
@@ -17,7 +17,7 @@ Layers of the oracle's render (depth ... final) use ``hybridocc.compare.DEFAULT_
 import numpy as np
 
 import hybridocc
-from hybridocc.oracle.compare import compare
+from hybridocc import compare
 
 IMAGE_LAYERS = ("triangle_id", "depth", "normal", "albedo", "position", "visibility", "global", "ao_raw", "ao",
                 "final")
