@@ -2,9 +2,15 @@
 
     python data/make_data.py
 
+    python data/make_data.py sky.hdr      # only the named files
+
 * ``courtyard.glb`` -- a glTF scene graph: a floor, four pillars placed by node transforms,
   a lintel and a ball, with PBR base colours.  Exercises node transforms and material colours.
+* ``sky.hdr`` -- a Radiance RGBE lat-long probe, 128 x 64: hybridocc's built-in procedural sky
+  with sun (``default_probe(128)``), written by OpenCV (RLE scanlines).  Exercises ``.hdr``
+  probes (``hybridocc render --probe data/sky.hdr``).
 """
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -35,6 +41,23 @@ def courtyard():
     return graph
 
 
+def sky_hdr(path):
+    import cv2
+
+    from hybridocc.model.probe import default_probe
+
+    rgb = default_probe(128).radiance
+    if not cv2.imwrite(str(path), np.ascontiguousarray(rgb[..., ::-1])):  # OpenCV takes BGR
+        raise SystemExit(f"cannot write {path}")
+
+
 if __name__ == "__main__":
-    courtyard().export(HERE / "courtyard.glb")
-    print("wrote", HERE / "courtyard.glb")
+    names = sys.argv[1:] or ["courtyard.glb", "sky.hdr"]
+    for name in names:
+        if name == "courtyard.glb":
+            courtyard().export(HERE / name)
+        elif name == "sky.hdr":
+            sky_hdr(HERE / name)
+        else:
+            raise SystemExit(f"unknown data file {name!r}")
+        print("wrote", HERE / name)

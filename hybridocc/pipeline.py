@@ -24,9 +24,11 @@ from ._version import __version__
 from .errors import ParameterError, ResourceError
 from .io import buffer_digest, file_digest
 from .model.camera import Camera, frame_bounds
+from .model.background import probe_background
+from .model.camera_spec import CameraSpec
 from .model.lights import MAX_LIGHTS, Lights, sample_probe
 from .model.probe import Probe, default_probe, load_probe
-from .model.scene import Scene
+from .model.scene import DEFAULT_CREASE_ANGLE, Scene
 from .scenes import BUILTIN_SCENES, get_scene
 from .stages.raster import FILL_RULES, rasterize
 from .stages.shading import shade_global
@@ -34,10 +36,12 @@ from .stages.shadow import MAX_SHADOW_RESOLUTION, default_batch_size
 from .stages.ssao import MAX_SAMPLES, MAX_TILE, compute_ssao, filter_ao
 
 #: bumped whenever any output bit of a given configuration changes (see CHANGELOG.md)
-OUTPUT_FORMAT_VERSION = 2
+OUTPUT_FORMAT_VERSION = 3
 
 #: the buffers of a render, in the order they are written
 LAYERS = ("final", "global", "visibility", "ao", "ao_raw", "depth", "normal", "albedo", "position", "triangle_id")
+#: layers written after LAYERS when the settings ask for them (``background``)
+OPTIONAL_LAYERS = ("background",)
 
 
 @dataclass(frozen=True)
@@ -59,6 +63,12 @@ class RenderSettings:
     fill_rule : rasterization fill rule
     shadow_batch_size : shadow maps held in memory at once; None = up to 32, within 256 MiB.
         A performance knob only: it changes no output bit.
+    crease_angle : degrees; how a mesh file without normals is shaded
+        (:func:`~hybridocc.model.scene.load_scene`): 0 flat, 180 smooth; unused by built-in scenes
+    background : also make the ``background`` layer, the probe seen behind the scene
+        (:func:`~hybridocc.model.background.probe_background`); the other layers keep their bits
+    probe_rotation : degrees the probe is turned about +Y before sampling (Mitsuba's envmap
+        ``to_world`` sense, :class:`~hybridocc.model.probe.Probe`); 0 leaves every bit as before
     """
 
     width: int = 640
@@ -75,6 +85,9 @@ class RenderSettings:
     seed: int = 0
     fill_rule: str = "top-left"
     shadow_batch_size: int | None = None
+    probe_rotation: float = 0.0
+    crease_angle: float = DEFAULT_CREASE_ANGLE
+    background: bool = False
 
     def __post_init__(self):
         check_image_size(self.width, self.height)
@@ -91,6 +104,10 @@ class RenderSettings:
         check_seed(self.seed)
         check_choice("fill_rule", self.fill_rule, tuple(FILL_RULES))
         check_optional_int("shadow_batch_size", self.shadow_batch_size, 1, MAX_LIGHTS)
+        check_real("probe_rotation", self.probe_rotation)
+        check_real("crease_angle", self.crease_angle, 0.0, 180.0)
+        if not isinstance(self.background, (bool, np.bool_)):
+            raise ParameterError(f"background must be True or False, got {self.background!r}")
 
     def global_pass_options(self):
         """The keyword arguments of :func:`~hybridocc.stages.shading.shade_global` these settings define."""
@@ -124,6 +141,17 @@ class RenderResult:
     def __getitem__(self, name):
         return self.buffers[name]
 
+    def __repr__(self):
+        return result_repr(self)
+
+
+def result_repr(result):
+    """``Name(WxH, buffers=[...], lights=N, total=S s)``: a short repr of a render-like result."""
+    total = sum(v for k, v in result.timings.items() if "." not in k)
+    lights = "None" if result.lights is None else len(result.lights)
+    return (f"{type(result).__name__}({result.camera.width}x{result.camera.height}, buffers={list(result.buffers)}, "
+            f"lights={lights}, total={total:.2f} s)")
+
 
 def estimate_memory(settings, scene, camera=None):
     """Bytes a render with these sizes needs at its peak (an upper estimate)."""
@@ -148,15 +176,16 @@ def available_memory():
     return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
 
 
-def resolve_scene(scene):
-    """``(Scene, description)`` from a Scene, a built-in name or a mesh path."""
+def resolve_scene(scene, crease_angle=DEFAULT_CREASE_ANGLE):
+    """``(Scene, description)`` from a Scene, a built-in name or a mesh path (loaded with
+    ``crease_angle``)."""
     if isinstance(scene, Scene):
         info = {"source": "array"}
     elif str(scene) in BUILTIN_SCENES:
         info = {"source": f"builtin:{scene}"}
     else:
         info = {"source": str(scene)}
-    resolved = get_scene(scene)
+    resolved = get_scene(scene, crease_angle=crease_angle)
     if not info["source"].startswith(("array", "builtin:")):
         info["file_sha256"] = file_digest(info["source"])
     info.update(name=resolved.name, triangles=int(resolved.triangle_count), vertices=int(len(resolved.vertices)),
@@ -164,9 +193,10 @@ def resolve_scene(scene):
     return resolved, info
 
 
-def resolve_probe(probe, layout="auto"):
-    """``(Probe, description)`` from None (the built-in default), a Probe, or an EXR path
-    (read with ``layout``)."""
+def resolve_probe(probe, layout="auto", rotation=0.0):
+    """``(Probe, description)`` from None (the built-in default), a Probe, or an EXR / RGBE /
+    PFM path (read with ``layout``), turned by a further ``rotation`` degrees about +Y; the
+    description records the probe's total ``rotation_deg``."""
     if probe is None:
         resolved, info = default_probe(), {"source": "builtin:default"}
     elif isinstance(probe, Probe):
@@ -174,24 +204,27 @@ def resolve_probe(probe, layout="auto"):
     else:
         resolved = load_probe(probe, layout=layout)
         info = {"source": str(probe), "file_sha256": file_digest(probe)}
+    if rotation:
+        resolved = resolved.rotated(rotation)
     info.update(layout=resolved.layout, shape=list(resolved.radiance.shape),
-                radiance_sha256=buffer_digest(resolved.radiance))
+                radiance_sha256=buffer_digest(resolved.radiance), rotation_deg=resolved.rotation)
     return resolved, info
 
 
-def resolve_lights(probe, light_list, n_lights, layout="auto", *, sample=True):
+def resolve_lights(probe, light_list, n_lights, layout="auto", *, sample=True, rotation=0.0):
     """``(probe, lights, description)``: the one rule for where a render's lights come from.
 
     An explicit ``light_list`` (a :class:`Lights`) is used as it is, and the probe is not read
     (returned as None); otherwise the probe is resolved (:func:`resolve_probe`) and, when
     ``sample`` is true, sampled into ``n_lights`` lights (``sample=False`` -- the truth's level
-    "probe" -- returns the probe and lights None).
+    "probe" -- returns the probe and lights None).  ``rotation`` turns the probe (degrees
+    about +Y) before it is sampled.
     """
     if light_list is not None and sample:
         if not isinstance(light_list, Lights):
             raise ParameterError(f"light_list must be a hybridocc.Lights, got {type(light_list).__name__}")
         return None, light_list, {"source": "explicit light list"}
-    probe, info = resolve_probe(probe, layout)
+    probe, info = resolve_probe(probe, layout, rotation)
     return probe, (sample_probe(probe, n_lights) if sample else None), info
 
 
@@ -219,15 +252,36 @@ def stopwatch(timings):
     return lap
 
 
-def resolve_view(scene, camera, settings):
-    """``(Scene, inputs, Camera)``: the resolved scene, ``{"scene": description}`` and the given
-    camera, or one framing the scene's bounding box at the settings' image size."""
-    scene, scene_info = resolve_scene(scene)
+def resolve_camera(camera, settings, bounds, source=None):
+    """``(Camera, settings)``: the one rule for a render's camera and image size.
+
+    None frames ``bounds`` at the settings' size; a :class:`CameraSpec` is resolved at that
+    size (:meth:`CameraSpec.resolve`; ``source`` is the scene file, for ``gltf``).  A given
+    :class:`Camera` carries its own size: the settings' width and height must equal it or be
+    left at their defaults, and the returned settings hold the camera's size (so the manifest
+    records the image size that was rendered); any other pair is a ParameterError.
+    """
     if camera is None:
-        camera = frame_bounds(scene.bounds, settings.width, settings.height)
-    elif not isinstance(camera, Camera):
+        return frame_bounds(bounds, settings.width, settings.height), settings
+    if isinstance(camera, CameraSpec):
+        return camera.resolve(bounds, settings.width, settings.height, source=source), settings
+    if not isinstance(camera, Camera):
         raise ParameterError(f"camera must be a hybridocc.Camera, got {type(camera).__name__}")
-    return scene, {"scene": scene_info}, camera
+    asked, default = (settings.width, settings.height), (type(settings)().width, type(settings)().height)
+    if asked != (camera.width, camera.height):
+        if asked != default:
+            raise ParameterError(f"the camera is {camera.width} x {camera.height} but width, height ask for "
+                                 f"{asked[0]} x {asked[1]}; pass the camera's size or camera.with_size(...)")
+        settings = replace(settings, width=camera.width, height=camera.height)
+    return camera, settings
+
+
+def resolve_view(scene, camera, settings):
+    """``(Scene, inputs, Camera, settings)``: the resolved scene, ``{"scene": description}``,
+    the camera and settings of :func:`resolve_camera`."""
+    scene, scene_info = resolve_scene(scene, getattr(settings, "crease_angle", DEFAULT_CREASE_ANGLE))
+    camera, settings = resolve_camera(camera, settings, scene.bounds, scene_info["source"])
+    return scene, {"scene": scene_info}, camera, settings
 
 
 def render(scene="default", probe=None, *, settings=None, camera=None, light_list=None, probe_layout="auto",
@@ -239,10 +293,12 @@ def render(scene="default", probe=None, *, settings=None, camera=None, light_lis
     scene : Scene or str
         A :class:`Scene`, a built-in scene name (``default``, ``sphere``, ``plane``) or a mesh file.
     probe : Probe, str or None
-        The light probe, an EXR path, or None for the built-in default probe.  Ignored when
-        ``light_list`` is given.
+        The light probe, an EXR, RGBE (.hdr, .pic) or PFM path, or None for the built-in default
+        probe, turned by ``settings.probe_rotation``.  Ignored when ``light_list`` is given.
     settings : RenderSettings, optional; keyword ``overrides`` replace its fields.
-    camera : Camera, optional; default frames the scene's bounding box at the settings' size.
+    camera : Camera or CameraSpec, optional; default frames the scene's bounding box at the
+        settings' size.  A Camera's size must match width/height unless those are left at
+        their defaults (:func:`resolve_camera`).
     light_list : Lights, optional; default samples ``settings.lights`` lights from the probe.
     probe_layout : {"auto", "latlong", "angular"}, layout of a probe given as a path.
     progress : callable(stage: str, done: int, total: int), optional
@@ -254,13 +310,16 @@ def render(scene="default", probe=None, *, settings=None, camera=None, light_lis
     settings = apply_overrides(settings, RenderSettings, overrides)
     timings = {}
     lap = stopwatch(timings)
-    scene, inputs, camera = resolve_view(scene, camera, settings)
+    scene, inputs, camera, settings = resolve_view(scene, camera, settings)
     need, have = estimate_memory(settings, scene, camera), available_memory()
     if need > 0.8 * have:
         raise ResourceError(f"this render needs about {need / 2**30:.1f} GiB but only {have / 2**30:.1f} GiB "
                             "are available; lower the image size, shadow resolution or shadow batch size")
     lap("load")
-    _, lights, inputs["probe"] = resolve_lights(probe, light_list, settings.lights, probe_layout)
+    probe, lights, inputs["probe"] = resolve_lights(probe, light_list, settings.lights, probe_layout,
+                                                    rotation=settings.probe_rotation)
+    if settings.background and probe is None:
+        raise ParameterError("background needs a probe to show; it cannot come from an explicit light list")
     lap("lights")
 
     gbuffer = rasterize(scene, camera, fill_rule=settings.fill_rule)
@@ -288,6 +347,8 @@ def render(scene="default", probe=None, *, settings=None, camera=None, light_lis
         "ao_raw": ao_raw, "depth": gbuffer.depth, "normal": gbuffer.normal, "albedo": gbuffer.albedo,
         "position": global_pass.position, "triangle_id": gbuffer.triangle_id,
     }
+    if settings.background:
+        buffers["background"] = probe_background(probe, camera, gbuffer.triangle_id)
     inputs["ssao_radius"] = ssao_radius
     return RenderResult(buffers, lights, camera, settings, timings, inputs, scene)
 

@@ -11,7 +11,7 @@ import pytest
 import hybridocc
 
 ROOT = Path(hybridocc.__file__).resolve().parent
-LAZY_ALLOWED = {"embreex", "imageio", "skimage", "matplotlib", "tqdm", "OpenEXR", "importlib", "dask", "distributed"}
+LAZY_ALLOWED = {"embreex", "imageio", "skimage", "matplotlib", "tqdm", "OpenEXR", "importlib", "dask", "distributed", "cv2"}
 
 
 def test_import_linter_contracts_are_kept():

@@ -5,9 +5,11 @@ from dataclasses import replace
 from ..errors import InputFileError, ParameterError
 from ..io import file_digest
 from ..model.camera import Camera, frame_bounds
-from ..model.scene import load_scene
-from ..pipeline import RenderSettings, apply_overrides, render, resolve_lights
+from ..model.camera_spec import CameraSpec
+from ..model.scene import DEFAULT_CREASE_ANGLE, load_scene
+from ..pipeline import RenderSettings, apply_overrides, render, resolve_camera, resolve_lights
 from .builtin import get_animation
+from .sequences import SEQUENCE_CREASE_ANGLE
 from .model import Animation, _diagonal
 
 
@@ -26,7 +28,7 @@ def frame_from_inputs(inputs):
     if not isinstance(info, dict):
         raise InputFileError("not an animation frame (no inputs.animation)")
     if info.get("file"):
-        return load_scene(info["file"])
+        return load_scene(info["file"], crease_angle=SEQUENCE_CREASE_ANGLE)
     source = info.get("source") or ""
     if source.startswith("builtin:"):
         return get_animation(source.removeprefix("builtin:"), fps=info["fps"]).frame(int(info["frame"]))
@@ -82,19 +84,26 @@ def iter_render_animation(animation, probe=None, *, frames=None, settings=None, 
     animation = get_animation(animation) if not isinstance(animation, Animation) else animation
     settings = apply_overrides(settings, RenderSettings, overrides)
     indices = animation.frame_indices(frames)
-    if camera is not None and not isinstance(camera, Camera):
+    if camera is not None and not isinstance(camera, (Camera, CameraSpec)):
         raise ParameterError(f"camera must be a hybridocc.Camera, got {type(camera).__name__}")
     if progress is not None and not callable(progress):
         raise ParameterError("progress must be callable or None")
     # the only per-animation precomputation: the probe sampled into lights, once
-    _, lights, probe_info = resolve_lights(probe, light_list, settings.lights, probe_layout)
-    if camera is None or settings.ssao_radius is None:
+    _, lights, probe_info = resolve_lights(probe, light_list, settings.lights, probe_layout,
+                                           rotation=settings.probe_rotation)
+    sources = getattr(animation, "sources", None)
+    if sources is not None:  # mesh files: loaded smooth (SEQUENCE_CREASE_ANGLE), as the settings record
+        if settings.crease_angle not in (DEFAULT_CREASE_ANGLE, SEQUENCE_CREASE_ANGLE):
+            raise ParameterError(f"a mesh sequence is loaded with crease_angle {SEQUENCE_CREASE_ANGLE} (smooth, so "
+                                 f"vertices correspond across frames); got {settings.crease_angle}")
+        settings = replace(settings, crease_angle=SEQUENCE_CREASE_ANGLE)
+    if not isinstance(camera, Camera) or settings.ssao_radius is None:
         union = animation.bounds(indices)  # evaluates (and validates) every pose
-        if camera is None:
-            camera = frame_bounds(union, settings.width, settings.height)
+        if not isinstance(camera, Camera):  # None or a CameraSpec: resolved for the union of the poses
+            first = sources[indices[0]] if sources is not None else None
+            camera, settings = resolve_camera(camera, settings, union, first)
         if settings.ssao_radius is None:
             settings = replace(settings, ssao_radius=0.03 * _diagonal(union))
-    sources = getattr(animation, "sources", None)
 
     def frames_iter():
         for position, k in enumerate(indices):

@@ -10,6 +10,10 @@ import numpy as np
 
 from ..errors import InputFileError, ParameterError, SceneError
 from ..model.scene import Scene, load_scene
+
+#: mesh files of a sequence are loaded smooth (their shared vertices kept, whatever the files'
+#: normals), so that vertex k is the same point of the surface in every frame
+SEQUENCE_CREASE_ANGLE = 180.0
 from .model import DEFAULT_FPS, Animation
 
 _GLOB_MAGIC = re.compile(r"[*?\[]")
@@ -102,7 +106,8 @@ class MeshSequence(Animation):
 
     Every frame must have the first frame's vertex count, face count and face indices
     (checked at construction, and again when a file is re-read).  Frame ``k`` is exactly
-    ``load_scene(file_k)`` (its own normals and albedo), so it renders like the file alone.
+    ``load_scene(file_k, crease_angle=180)`` (its own normals, else smooth ones, and albedo), so it
+    renders like the file alone with ``crease_angle=180`` (which its frames' settings record).
     Files are read once here (topology, bounds) and again when their frame is asked for, so
     only one frame's mesh is held at a time.
 
@@ -154,7 +159,7 @@ class MeshSequence(Animation):
 
     @staticmethod
     def _load(item):
-        return item if isinstance(item, Scene) else load_scene(item)
+        return item if isinstance(item, Scene) else load_scene(item, crease_angle=SEQUENCE_CREASE_ANGLE)
 
     def _pose(self, k):
         item = self._items[k]

@@ -17,6 +17,7 @@ import argparse
 import importlib
 import sys
 
+from .._version import __version__
 from ..errors import HybridoccError
 
 __all__ = ["COMMANDS", "build_parser", "main"]
@@ -31,6 +32,7 @@ def _command_module(name):
 
 def build_parser():
     parser = argparse.ArgumentParser(prog="hybridocc", description="Reference renderer for hybrid self shadowing.")
+    parser.add_argument("--version", action="version", version=f"hybridocc {__version__}")
     commands = parser.add_subparsers(dest="command", required=True)
     for name in COMMANDS:
         _command_module(name).add_parser(commands)

@@ -5,8 +5,8 @@ import time
 from ..animation import BUILTIN_ANIMATIONS, DEFAULT_FPS, get_animation, iter_render_animation
 from ..animation.model import _check_fps
 from ..formats.animation import ANIMATION_MANIFEST_NAME, PREVIEW_NAME, PREVIEWS, _check_out_dir, write_animation
-from ._options import add_settings_options, settings_from_args
-from ._progress import progress_bar
+from ._options import add_settings_options, camera_from_args, default_out, settings_from_args
+from ._progress import compile_note, progress_bar
 
 
 def add_parser(subparsers):
@@ -27,7 +27,7 @@ def add_parser(subparsers):
                         help="frames per second: the built-ins' time step, the preview's rate (default: %(default)g)")
     parser.add_argument("--preview", default="gif", choices=PREVIEWS,
                         help="animated preview of the tone-mapped frames (default: %(default)s)")
-    add_settings_options(parser, default_out="out/animation")
+    add_settings_options(parser, default_out=default_out("animate"))
     return parser
 
 
@@ -37,15 +37,16 @@ def run(args):
     Raises HybridoccError for bad input (the CLI's ``main`` prints it and exits 2); every
     input is checked and the first frame rendered before anything is written.
     """
-    settings = settings_from_args(args)
+    settings, camera = settings_from_args(args), camera_from_args(args)
     fps = _check_fps(args.fps)
     out_dir = _check_out_dir(args.out)
     animation = get_animation(args.scene, fps=fps)
     frames = animation.frame_indices(args.frames)
+    compile_note(args.quiet)
     progress, close = progress_bar(args.quiet, frames=len(frames))
     clock = time.perf_counter()
     try:
-        results = iter_render_animation(animation, args.probe, frames=frames, settings=settings,
+        results = iter_render_animation(animation, args.probe, frames=frames, settings=settings, camera=camera,
                                         probe_layout=args.probe_layout, progress=progress)
         manifest = write_animation(results, out_dir, preview=args.preview, fps=fps)
     finally:

@@ -3,8 +3,9 @@ import os
 import sys
 
 from ..formats.oracle import ORACLE_NAME, export
-from ._options import add_render_options, settings_from_args
-from ._progress import progress_bar
+from ._options import (add_picture_options, add_render_options, camera_from_args, default_out, exposure_from_args,
+                       settings_from_args)
+from ._progress import compile_note, progress_bar
 
 
 def add_parser(subparsers):
@@ -17,7 +18,8 @@ def add_parser(subparsers):
                     "rotations and filter taps, every stage output, and oracle.json (every parameter and an "
                     "index of the arrays); also buffers.exr, final.png and manifest.json.  Format: "
                     "docs/oracle.md.")
-    add_render_options(parser, default_out="export")
+    add_render_options(parser, default_out=default_out("export"))
+    add_picture_options(parser)
     parser.add_argument("--shadow-maps", default=None, metavar="LIST",
                         help="lights whose shadow maps to write: comma-separated indices, 'all' or 'none' "
                              "(default: the first, the brightest and the last)")
@@ -26,11 +28,13 @@ def add_parser(subparsers):
 
 def run(args):
     """Run ``hybridocc export``; returns 0.  Bad input raises HybridoccError (status 2 in ``main``)."""
-    settings = settings_from_args(args)
+    settings, camera, exposure = settings_from_args(args), camera_from_args(args), exposure_from_args(args)
+    compile_note(args.quiet)
     progress, close = progress_bar(args.quiet)
     try:
-        oracle = export(args.out, args.scene, args.probe, settings=settings, probe_layout=args.probe_layout,
-                        shadow_maps=args.shadow_maps, progress=progress)
+        oracle = export(args.out, args.scene, args.probe, settings=settings, camera=camera,
+                        probe_layout=args.probe_layout, shadow_maps=args.shadow_maps, progress=progress,
+                        exposure=exposure)
     finally:
         close()
     if not args.quiet:

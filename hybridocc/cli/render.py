@@ -5,8 +5,9 @@ import sys
 from ..formats.render import write_render
 from ..oracle.reproducibility import verify_manifest
 from ..pipeline import render
-from ._options import add_render_options, settings_from_args
-from ._progress import progress_bar
+from ._options import (add_picture_options, add_render_options, camera_from_args, default_out, exposure_from_args,
+                       settings_from_args)
+from ._progress import compile_note, progress_bar
 
 __all__ = ["add_parser", "run"]
 
@@ -17,7 +18,8 @@ def add_parser(subparsers):
         description="Render SCENE lit by a light probe with hybrid self shadowing (shadow-mapped probe "
                     "lights x SSAO) and write DIR/buffers.exr (layers final, global, visibility, ao, ao_raw, "
                     "depth, normal, albedo, position, triangle_id), DIR/final.png and DIR/manifest.json.")
-    add_render_options(parser)
+    add_render_options(parser, default_out=default_out("render"))
+    add_picture_options(parser)
     parser.add_argument("--verify", metavar="MANIFEST", default=None,
                         help="instead of rendering anew, re-render the configuration recorded in MANIFEST "
                              "(a manifest.json) and report buffer by buffer whether the bits match; "
@@ -38,13 +40,15 @@ def run_verify(args):
 def run(args):
     if args.verify is not None:
         return run_verify(args)
-    settings = settings_from_args(args)
+    settings, camera, exposure = settings_from_args(args), camera_from_args(args), exposure_from_args(args)
+    compile_note(args.quiet)
     progress, close = progress_bar(args.quiet)
     try:
-        result = render(args.scene, args.probe, settings=settings, probe_layout=args.probe_layout, progress=progress)
+        result = render(args.scene, args.probe, settings=settings, camera=camera, probe_layout=args.probe_layout,
+                        progress=progress)
     finally:
         close()
-    write_render(result, args.out)
+    write_render(result, args.out, exposure=exposure)
     if not args.quiet:
         total = sum(v for k, v in result.timings.items() if "." not in k)  # "global.*" are parts of "global"
         print(f"wrote {args.out}/buffers.exr, final.png, manifest.json ({total:.2f} s)", file=sys.stderr)

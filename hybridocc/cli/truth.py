@@ -3,8 +3,9 @@ import sys
 
 from ..formats.truth import write_truth
 from ..truth import LEVELS, TruthSettings, render_truth
-from ._options import add_probe_options, add_scene_argument, add_view_options
-from ._progress import progress_bar
+from ._options import (add_crease_option, add_probe_options, add_scene_argument, add_view_options, camera_from_args,
+                       add_picture_options, default_out, exposure_from_args)
+from ._progress import compile_note, progress_bar
 
 
 def add_parser(subparsers):
@@ -37,7 +38,9 @@ def add_parser(subparsers):
     parser.add_argument("--ray-offset", type=float, default=None, metavar="EPS",
                         help="ray origin offset along the geometric normal, world units "
                              "(default: 1e-4 x the scene's bounding-box diagonal)")
-    add_view_options(parser, default_out="out-truth", seed_help="seed of the strata jitter")
+    add_view_options(parser, default_out=default_out("truth"), seed_help="seed of the strata jitter")
+    add_crease_option(parser)
+    add_picture_options(parser, background=False)
     return parser
 
 
@@ -46,16 +49,20 @@ def run(args):
 
     Raises HybridoccError on bad input (the CLI turns it into one line and status 2).
     """
+    exposure = exposure_from_args(args)
     settings = TruthSettings(width=args.width, height=args.height, level=args.level, lights=args.lights,
                              samples=args.samples, repeats=args.repeats, tolerance=args.tolerance,
-                             max_samples=args.max_samples, ray_offset=args.ray_offset, seed=args.seed)
+                             max_samples=args.max_samples, ray_offset=args.ray_offset, seed=args.seed,
+                             probe_rotation=args.probe_rotation, crease_angle=args.crease_angle)
+    compile_note(args.quiet)
     progress, close = progress_bar(args.quiet, unit="px")
     try:
-        result = render_truth(args.scene, args.probe, settings=settings, probe_layout=args.probe_layout,
+        result = render_truth(args.scene, args.probe, settings=settings, camera=camera_from_args(args),
+                              probe_layout=args.probe_layout,
                               progress=progress)
     finally:
         close()
-    write_truth(result, args.out)
+    write_truth(result, args.out, exposure=exposure)
     if not args.quiet:
         s = result.stats
         extra = (f", M = {s['samples']} x {s['repeats']}, relative standard error {s['relative_stderr']:.2e}"

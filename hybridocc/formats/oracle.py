@@ -32,7 +32,7 @@ import numpy as np
 from .._version import __version__
 from ..colour import LUMINANCE, luminance
 from ..errors import InputFileError, ParameterError
-from ..io import atomic_output_dir, buffer_digest, describe_buffer, read_json, write_json
+from ..io import DEFAULT_EXPOSURE_EV, atomic_output_dir, buffer_digest, describe_buffer, read_json, write_json
 from ..model.camera import Camera
 from ..model.lights import Lights
 from ..model.scene import Scene
@@ -248,7 +248,7 @@ def _write_bin(path, array):
 
 
 def export(out_dir, scene="default", probe=None, *, settings=None, camera=None, probe_layout="auto",
-           shadow_maps=None, metadata=None, progress=None, **overrides):
+           shadow_maps=None, metadata=None, progress=None, exposure=DEFAULT_EXPOSURE_EV, **overrides):
     """Render a configuration and write everything a GPU implementation needs into ``out_dir``.
 
     Parameters
@@ -263,6 +263,7 @@ def export(out_dir, scene="default", probe=None, *, settings=None, camera=None, 
         the first, the brightest and the last (:func:`default_shadow_map_indices`).
     metadata : dict, optional
         JSON-ready data stored under ``oracle.json``'s ``"metadata"`` key.
+    exposure : float or None, keyword-only; EV of ``final.png`` (:func:`hybridocc.io.preview_srgb`)
 
     Returns
     -------
@@ -288,7 +289,7 @@ def export(out_dir, scene="default", probe=None, *, settings=None, camera=None, 
         for name, array in arrays.items():
             _write_npy(staging.path(f"{name}.npy"), array)
             _write_bin(staging.path(f"{name}.bin"), array)
-        stage_render(staging, result)
+        stage_render(staging, result, exposure=exposure)
         write_json(staging.path(ORACLE_NAME), oracle)  # staged last: renamed last
     return oracle
 

@@ -2,8 +2,9 @@
 (docs/output_format.md), written all or nothing."""
 from pathlib import Path
 
-from ..io import atomic_output_dir, read_exr, read_json, tonemap_srgb, write_exr, write_json, write_png
-from ..pipeline import LAYERS, OUTPUT_FORMAT_VERSION
+from ..io import (DEFAULT_EXPOSURE_EV, atomic_output_dir, preview_description, preview_srgb, read_exr, read_json,
+                  write_exr, write_json, write_png)
+from ..pipeline import LAYERS, OPTIONAL_LAYERS, OUTPUT_FORMAT_VERSION
 from .manifest import EXR_NAME, MANIFEST_NAME, PNG_NAME, build_manifest
 
 __all__ = ["write_render", "read_render", "render_manifest", "stage_render"]
@@ -11,25 +12,41 @@ __all__ = ["write_render", "read_render", "render_manifest", "stage_render"]
 
 def render_manifest(result):
     """The manifest of a :class:`~hybridocc.pipeline.RenderResult` as a JSON-ready dict."""
-    return build_manifest(result, format="hybridocc-render", layers=LAYERS)
+    return build_manifest(result, format="hybridocc-render", layers=result_layers(result))
 
 
-def write_render(result, out_dir, *, png=True):
+def result_layers(result):
+    """:data:`LAYERS` and the optional layers (``background``) the result holds, in order."""
+    return LAYERS + tuple(name for name in OPTIONAL_LAYERS if name in result.buffers)
+
+
+def preview_image(result, exposure=DEFAULT_EXPOSURE_EV):
+    """The uint8 preview of a result: :func:`~hybridocc.io.preview_srgb` of ``final``, plus the
+    ``background`` layer where the result has one (0 wherever a triangle is seen)."""
+    final = result.buffers["final"]
+    if "background" in result.buffers:
+        final = final + result.buffers["background"]
+    return preview_srgb(final, exposure)
+
+
+def write_render(result, out_dir, *, png=True, exposure=DEFAULT_EXPOSURE_EV):
     """Write ``buffers.exr`` (every layer), ``final.png`` and ``manifest.json`` into ``out_dir``.
 
+    ``exposure``: EV of the preview (:func:`~hybridocc.io.preview_srgb`; None = automatic).
     Returns the manifest dict.  Nothing appears in ``out_dir`` unless every file was written.
     """
     with atomic_output_dir(out_dir) as staging:
-        return stage_render(staging, result, png=png)
+        return stage_render(staging, result, png=png, exposure=exposure)
 
 
-def stage_render(staging, result, *, png=True):
+def stage_render(staging, result, *, png=True, exposure=DEFAULT_EXPOSURE_EV):
     """Write a render's three files into an :class:`~hybridocc.io.OutputStaging`; returns the manifest."""
     manifest = render_manifest(result)
-    write_exr(staging.path(EXR_NAME), {name: result.buffers[name] for name in LAYERS},
+    manifest["preview"] = preview_description(exposure)
+    write_exr(staging.path(EXR_NAME), {name: result.buffers[name] for name in result_layers(result)},
               metadata={"hybridocc.output_format_version": str(OUTPUT_FORMAT_VERSION)})
     if png:
-        write_png(staging.path(PNG_NAME), tonemap_srgb(result.buffers["final"]))
+        write_png(staging.path(PNG_NAME), preview_image(result, exposure))
     write_json(staging.path(MANIFEST_NAME), manifest)
     return manifest
 

@@ -8,11 +8,13 @@ from .atomic import OutputStaging, atomic_output_dir, write_outputs
 from .digest import buffer_digest, describe_buffer, file_digest, read_json, write_json
 from .exr import (CHANNEL_SUFFIXES, LAYERS_ATTRIBUTE, LOSSLESS_COMPRESSIONS, read_exr, read_exr_channels,
                   read_exr_metadata, write_exr, write_exr_channels)
-from .image import MIDDLE_GREY, WHITE_POINT, auto_exposure, encode_srgb8, srgb_oetf, tonemap_srgb, write_png
+from .image import (DEFAULT_EXPOSURE_EV, MIDDLE_GREY, WHITE_POINT, auto_exposure, encode_srgb8, exposure_scale,
+                    preview_description, preview_srgb, srgb_oetf, tonemap_srgb, write_png)
 
 __all__ = [
     "OutputStaging", "atomic_output_dir", "write_outputs", "buffer_digest", "describe_buffer", "file_digest",
     "read_json", "write_json", "CHANNEL_SUFFIXES", "LAYERS_ATTRIBUTE", "LOSSLESS_COMPRESSIONS", "read_exr",
     "read_exr_channels", "read_exr_metadata", "write_exr", "write_exr_channels", "MIDDLE_GREY", "WHITE_POINT",
-    "auto_exposure", "encode_srgb8", "srgb_oetf", "tonemap_srgb", "write_png",
+    "auto_exposure", "encode_srgb8", "srgb_oetf", "tonemap_srgb", "write_png", "DEFAULT_EXPOSURE_EV",
+    "exposure_scale", "preview_description", "preview_srgb",
 ]

@@ -178,6 +178,55 @@ def tonemap_srgb(rgb, *, exposure=None):
     return _encode_srgb8(y)
 
 
+#: exposure (EV) of the default preview: 0, the radiance as it is (Mitsuba's film at its defaults)
+DEFAULT_EXPOSURE_EV = 0.0
+
+
+def exposure_scale(ev):
+    """``2^ev`` in float64: exact (``math.ldexp``) for whole EV, ``2.0 ** ev`` (libm ``pow``)
+    otherwise."""
+    ev = float(ev)
+    return math.ldexp(1.0, int(ev)) if ev == int(ev) else 2.0 ** ev
+
+
+def preview_srgb(rgb, exposure=DEFAULT_EXPOSURE_EV):
+    """The preview image: the one operator of ``final.png`` (docs/output_format.md, "Preview").
+
+    ``exposure`` a number (EV, default 0): Mitsuba's film development -- per channel
+    ``clip(max(c, 0) 2^EV, 0, 1)``, then :func:`encode_srgb8` (exact sRGB OETF, round half up);
+    no tone curve, so what is brighter than 1 after exposure clips to white, as Mitsuba's sRGB
+    output does at the same exposure.  ``exposure=None``: the automatic preview of output
+    formats 1 and 2 (:func:`tonemap_srgb`: median luminance to 0.18, extended Reinhard, W = 4).
+
+    Parameters
+    ----------
+    rgb : numpy.ndarray, (H, W, 3), float, finite, linear
+    exposure : float or None; a finite EV in [-64, 64]
+
+    Returns
+    -------
+    numpy.ndarray, (H, W, 3), uint8
+    """
+    if exposure is None:
+        return tonemap_srgb(rgb)
+    if isinstance(exposure, bool) or not isinstance(exposure, (int, float, np.floating, np.integer)) \
+            or not math.isfinite(exposure) or not -64.0 <= exposure <= 64.0:
+        raise ParameterError(f"exposure must be a finite EV in [-64, 64] or None (auto), got {exposure!r}")
+    x = _check_rgb(rgb, "preview_srgb")
+    np.maximum(x, 0.0, out=x)
+    x *= exposure_scale(exposure)
+    np.clip(x, 0.0, 1.0, out=x)
+    return _encode_srgb8(x)
+
+
+def preview_description(exposure=DEFAULT_EXPOSURE_EV):
+    """The manifest's ``preview`` block: operator and exposure."""
+    if exposure is None:
+        return {"operator": "auto-reinhard", "exposure_ev": None, "middle_grey": MIDDLE_GREY,
+                "white_point": WHITE_POINT}
+    return {"operator": "clamp-srgb", "exposure_ev": float(exposure)}
+
+
 def write_png(path, image):
     """Write an 8-bit gray or RGB image as PNG (via imageio), atomically.
 

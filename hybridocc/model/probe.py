@@ -22,6 +22,14 @@ Conventions (docs/probe_and_lights.md):
   inside texel's solid angle is the midpoint rule ``pi sin(pi r)/r (2/W)(2/H)`` (limit
   ``pi^2 (2/W)(2/H)`` at r = 0), which does not sum to exactly 4 pi (see
   :func:`texel_solid_angles`);
+* **rotation** (degrees, default 0) turns the probe about +Y as Mitsuba 3's ``envmap`` does with
+  ``to_world = rotate([0, 1, 0], rotation)``: a texel whose direction in the image's own frame is
+  d lies in world space along ``R_y d``, ``R_y = [[c, 0, s], [0, 1, 0], [-s, 0, c]]``
+  (c, s = cos, sin of the angle; right-handed, so +X turns towards -Z for 90 deg).  For a
+  lat-long map this subtracts ``2 pi rotation / 360`` from every texel's phi; it is applied
+  there as a shift of ``rotation W / 360`` columns, ``phi = 2 pi (((col + 0.5 - shift) mod W) / W)``,
+  so a rotation by k whole columns gives bit for bit the directions of the image rolled by
+  -k columns (``np.roll(radiance, -k, axis=1)``).  Solid angles do not change;
 * the probe's integral over the sphere is defined as ``sum(radiance * solid_angle)`` over texels
   (:func:`probe_integral`): this quadrature, nothing else, is what the lights must conserve.
 
@@ -35,8 +43,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import _setup_math as smath
+from .._validate import check_real
 from ..errors import InputFileError, ParameterError, ProbeError
 from ..io import read_exr_channels, write_exr_channels
+from ..io.hdr import read_hdr_rgb, sniff_image_kind
 from . import _probe_kernels as _k
 
 LAYOUTS = ("latlong", "angular")
@@ -79,6 +89,9 @@ class Probe:
         Stored as a read-only, C-contiguous float32 copy.  1 <= H, W <= 16384.
     layout : {"latlong", "angular"}
         Mapping between texels and directions (module docstring).  "angular" needs H == W.
+    rotation : float
+        Degrees about +Y in the sense of Mitsuba 3's ``envmap`` ``to_world`` (module
+        docstring), finite; default 0 (the image's own frame).
 
     Raises
     ------
@@ -90,8 +103,10 @@ class Probe:
 
     radiance: np.ndarray
     layout: str = "latlong"
+    rotation: float = 0.0
 
     def __post_init__(self):
+        object.__setattr__(self, "rotation", float(check_real("probe rotation", self.rotation)))
         if self.layout not in LAYOUTS:
             raise ParameterError(f"probe layout must be one of {LAYOUTS}, got {self.layout!r}")
         raw = np.asarray(self.radiance)
@@ -127,8 +142,13 @@ class Probe:
         """``(H, W)``."""
         return self.radiance.shape[:2]
 
+    def rotated(self, degrees):
+        """This probe turned by a further ``degrees`` about +Y (the same radiance array)."""
+        return Probe(self.radiance, self.layout, self.rotation + float(check_real("probe rotation", degrees)))
+
     def __repr__(self):
-        return f"Probe(layout={self.layout!r}, height={self.height}, width={self.width})"
+        turn = f", rotation={self.rotation!r}" if self.rotation else ""
+        return f"Probe(layout={self.layout!r}, height={self.height}, width={self.width}{turn})"
 
 
 def check_probe(probe):
@@ -139,15 +159,37 @@ def check_probe(probe):
 # ---------------------------------------------------------------------------------------------
 # directions and solid angles
 
-def _latlong_angles(height, width):
+def latlong_column_phi(width, rotation=0.0):
+    """phi (float64, (W,)) of the lat-long column centres, ``2 pi ((col + 0.5) / W)``; turned by
+    ``rotation`` degrees about +Y: ``2 pi (((col + 0.5 - shift) mod W) / W)``, shift = rotation W / 360."""
+    centres = np.arange(width, dtype=np.float64) + 0.5
+    if rotation:
+        centres = np.mod(centres - rotation * width / 360.0, float(width))
+    return 2.0 * np.pi * (centres / width)
+
+
+def rotate_y(directions, degrees):
+    """``R_y(degrees) d`` for (..., 3) float64 vectors (module docstring: Mitsuba's sense)."""
+    d = np.asarray(directions, np.float64)
+    if not degrees:
+        return d
+    a = smath.radians(degrees)
+    c, s = smath.cos(a), smath.sin(a)
+    out = np.empty(d.shape, np.float64)
+    out[..., 0] = c * d[..., 0] + s * d[..., 2]
+    out[..., 1] = d[..., 1]
+    out[..., 2] = c * d[..., 2] - s * d[..., 0]
+    return out
+
+
+def _latlong_angles(height, width, rotation=0.0):
     """(theta of row centres (H,), phi of column centres (W,)), float64."""
     theta = np.pi * ((np.arange(height, dtype=np.float64) + 0.5) / height)
-    phi = 2.0 * np.pi * ((np.arange(width, dtype=np.float64) + 0.5) / width)
-    return theta, phi
+    return theta, latlong_column_phi(width, rotation)
 
 
-def _latlong_directions(height, width):
-    theta, phi = _latlong_angles(height, width)
+def _latlong_directions(height, width, rotation=0.0):
+    theta, phi = _latlong_angles(height, width, rotation)
     sin_t, cos_t = smath.sin(theta)[:, None], smath.cos(theta)[:, None]
     sin_p, cos_p = smath.sin(phi)[None, :], smath.cos(phi)[None, :]
     d = np.empty((height, width, 3), np.float64)
@@ -178,12 +220,13 @@ def texel_directions(probe):
     (H, W, 3) float64
         For an angular map, texels outside the disc (r > 1) get the direction of the rim, +Z
         (they have zero solid angle).  The exact centre of an odd-sized angular map is
-        exactly (0, 0, -1).
+        exactly (0, 0, -1).  With ``probe.rotation``, lat-long phi is shifted
+        (:func:`latlong_column_phi`) and angular directions are turned by :func:`rotate_y`.
     """
     check_probe(probe)
     height, width = probe.shape
     if probe.layout == "latlong":
-        return _latlong_directions(height, width)
+        return _latlong_directions(height, width, probe.rotation)
     u, v, r = _angular_uvr(width)
     rc = np.minimum(r, 1.0)
     theta = np.pi * rc
@@ -193,7 +236,7 @@ def texel_directions(probe):
     d[..., 0] = u[None, :] * scale
     d[..., 1] = v[:, None] * scale
     d[..., 2] = -smath.cos(theta)
-    return d
+    return rotate_y(d, probe.rotation)
 
 
 def texel_solid_angles(probe):
@@ -293,7 +336,9 @@ def lookup(probe, directions):
         (= acos(y)/pi).  Angular: the cell of ``(u, v) = r (x, y)/sqrt(x^2 + y^2)`` with
         ``r = atan2(sqrt(x^2 + y^2), -z)/pi``; +Z (where x = y = 0) maps to (u, v) = (1, 0).
         Near an angular map's rim the containing texel's centre may lie outside the disc; its
-        stored value is returned all the same.
+        stored value is returned all the same.  With ``probe.rotation`` the direction is
+        first turned back into the image's frame: lat-long adds ``rotation / 360`` to u (wrapped
+        again), angular applies ``rotate_y(d, -rotation)``.
 
     Raises
     ------
@@ -311,9 +356,14 @@ def lookup(probe, directions):
         raise ParameterError("directions must be non-zero vectors")
     x, y, z = d[..., 0] / norm, d[..., 1] / norm, d[..., 2] / norm
     height, width = probe.shape
+    if probe.layout == "angular" and probe.rotation:
+        local = rotate_y(np.stack([x, y, z], axis=-1), -probe.rotation)
+        x, y, z = local[..., 0], local[..., 1], local[..., 2]
     if probe.layout == "latlong":
         u = np.arctan2(x, -z) / (2.0 * np.pi)
         u = np.where(u < 0.0, u + 1.0, u)
+        if probe.rotation:
+            u = np.mod(u + probe.rotation / 360.0, 1.0)
         v = np.arctan2(np.sqrt(x * x + z * z), y) / np.pi
         col = np.floor(u * width)
         row = np.floor(v * height)
@@ -451,17 +501,22 @@ def _read_exr_rgb(path):
     return rgb
 
 
-def load_probe(path, *, layout="auto"):
-    """Read a light probe from an OpenEXR file.
+def load_probe(path, *, layout="auto", rotation=0.0):
+    """Read a light probe from an OpenEXR, Radiance RGBE (.hdr, .pic) or PFM file.
 
-    The R, G and B channels are read (half or float, converted exactly to float32); an A
-    channel, and any other channel, is ignored.
+    The format is told by the file's first bytes (:func:`hybridocc.io.hdr.sniff_image_kind`),
+    not its name.  OpenEXR: the R, G and B channels are read (half or float, converted exactly
+    to float32); an A channel, and any other channel, is ignored.  RGBE and PFM are decoded by
+    OpenCV (:mod:`hybridocc.io.hdr`: RGBE texels are quantised to 8-bit mantissas with a shared
+    exponent, PFM is exact float32; a grey PFM gives R = G = B).
 
     Parameters
     ----------
     path : str or os.PathLike
     layout : {"auto", "latlong", "angular"}
         "auto": W == 2H -> "latlong", W == H -> "angular", any other aspect is an error.
+    rotation : float
+        Degrees about +Y (:class:`Probe`), default 0.
 
     Returns
     -------
@@ -470,7 +525,8 @@ def load_probe(path, *, layout="auto"):
     Raises
     ------
     InputFileError
-        Missing file, not an OpenEXR file, unreadable, no R/G/B channels.
+        Missing file, none of the three formats, unreadable or truncated, a bad RGBE header,
+        no R/G/B channels.
     ProbeError
         Bad texels (NaN, Inf, negative), a non-square angular map, or an aspect that "auto"
         cannot classify.
@@ -482,7 +538,11 @@ def load_probe(path, *, layout="auto"):
     path = os.fspath(path)
     if not os.path.isfile(path):
         raise InputFileError(f"probe file not found: {path!r}")
-    rgb = _read_exr_rgb(path)
+    kind = sniff_image_kind(path)
+    if kind is None:
+        raise InputFileError(f"probe {path!r} is not an OpenEXR, Radiance RGBE (.hdr, .pic) or PFM file "
+                             "(its first bytes match none of them)")
+    rgb = _read_exr_rgb(path) if kind == "exr" else read_hdr_rgb(path)
     height, width = rgb.shape[:2]
     if layout == "auto":
         if width == 2 * height:
@@ -493,7 +553,7 @@ def load_probe(path, *, layout="auto"):
             raise ProbeError(f"{path!r}: cannot tell the probe layout from its aspect, {width} x {height} "
                              "(W x H; 2:1 is latlong, 1:1 angular); pass layout='latlong' or layout='angular'")
     try:
-        return Probe(rgb, layout)
+        return Probe(rgb, layout, rotation)
     except ProbeError as exc:
         raise ProbeError(f"{path!r}: {exc}") from exc
 

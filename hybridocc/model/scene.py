@@ -12,8 +12,10 @@ with no triangle of non-zero area are refused with :class:`~hybridocc.errors.Sce
 
 Loading (:func:`load_scene`) goes through ``trimesh.load(..., force="scene")``, so OBJ, PLY,
 STL, OFF and GLB/glTF work, scene graphs included: every node's transform is applied by
-``trimesh.Scene.dump``.  Normals are the file's own where it has them, else trimesh's
-area-weighted vertex normals.  Albedo is, in order of preference: vertex colours, the texture
+``trimesh.Scene.dump``.  Normals are the file's own where it has them (as loaded by trimesh,
+renormalised); a mesh without them gets normals by ``crease_angle`` (:func:`load_scene`):
+flat by default (what the glTF 2.0 specification requires of clients for meshes without
+normals, and how Blender shades an imported mesh without custom normals).  Albedo is, in order of preference: vertex colours, the texture
 sampled at the vertices' UVs (``TextureVisuals.to_color``), the material's base/diffuse colour,
 else 0.8 grey.  Colours in files are taken as sRGB-encoded and converted to linear.
 """
@@ -25,6 +27,7 @@ import numpy as np
 import trimesh
 
 from ..colour import srgb_to_linear
+from .._validate import check_real
 from ..errors import InputFileError, SceneError
 
 DEFAULT_ALBEDO = 0.8
@@ -80,6 +83,11 @@ class Scene:
             h.update(np.ascontiguousarray(array).astype(array.dtype.newbyteorder("<")).tobytes())
         return h.hexdigest()
 
+    def __repr__(self):
+        lo, hi = self.bounds
+        return (f"Scene(name={self.name!r}, vertices={len(self.vertices)}, triangles={self.triangle_count}, "
+                f"bounds={[round(float(x), 4) for x in lo]}..{[round(float(x), 4) for x in hi]})")
+
     def with_vertices(self, vertices, normals=None):
         """The same topology and albedo with new vertex positions (and normals, else recomputed)."""
         if normals is None:
@@ -123,13 +131,30 @@ def normalize_or_up(n):
 # --------------------------------------------------------------------------- loading
 
 
-def load_scene(path):
+#: the default crease angle of mesh files without normals: 0 = flat shading
+DEFAULT_CREASE_ANGLE = 0.0
+
+
+def load_scene(path, *, crease_angle=DEFAULT_CREASE_ANGLE):
     """Load a mesh or scene file into a :class:`Scene`.
+
+    Normals: a mesh whose file has vertex normals keeps them (renormalised; zero ones become
+    +Y), whatever ``crease_angle``.  A mesh without normals gets, by ``crease_angle`` (degrees):
+
+    * 0 (the default): flat -- every triangle gets three vertices of its own, all with its face
+      normal (vertex count 3F; the albedo is copied to the new vertices);
+    * in (0, 180): trimesh's ``graph.smooth_shade`` splits vertices at edges whose faces meet
+      at more than ``crease_angle`` (a box's 90 deg edges stay sharp for angles below 90), then
+      area-weighted vertex normals are taken over the faces sharing each vertex;
+    * 180: the file's shared vertices as they are, with area-weighted vertex normals (smooth
+      across every edge; hybridocc's rule before output format 3).
 
     Parameters
     ----------
     path : str or Path
         Any format trimesh loads (OBJ, PLY, STL, OFF, GLB/glTF, ...).
+    crease_angle : float
+        In [0, 180], see above.
 
     Raises
     ------
@@ -141,26 +166,55 @@ def load_scene(path):
     path = Path(path)
     if not path.is_file():
         raise InputFileError(f"scene file not found: {path}")
+    crease_angle = check_real("crease_angle", crease_angle, 0.0, 180.0)
     try:
         loaded = trimesh.load(str(path), force="scene", process=False)
-        meshes = [g for g in loaded.dump() if isinstance(g, trimesh.Trimesh) and len(g.faces)]
+        meshes = _placed_meshes(loaded)
     except Exception as exc:  # trimesh raises many types for unreadable files
         raise InputFileError(f"cannot read scene file {path}: {exc}") from None
     if not meshes:
         raise SceneError(f"scene file {path} contains no triangle mesh")
-    return concatenate_parts([_flatten_mesh(m, path) for m in meshes], name=path.stem)
+    return concatenate_parts([_flatten_mesh(m, path, crease_angle) for m in meshes], name=path.stem)
 
 
-def _flatten_mesh(mesh, path):
+def _placed_meshes(loaded):
+    """Every triangle mesh of a trimesh Scene moved to its node's place, as ``Scene.dump`` does,
+    but keeping the file's vertex normals (copied with the cache, so ``apply_transform`` turns
+    them; ``dump`` drops them)."""
+    meshes = []
+    for node in loaded.graph.nodes_geometry:
+        transform, name = loaded.graph[node]
+        mesh = loaded.geometry[name]
+        if isinstance(mesh, trimesh.Trimesh) and len(mesh.faces):
+            placed = mesh.copy(include_cache="vertex_normals" in mesh._cache)
+            placed.apply_transform(transform)
+            meshes.append(placed)
+    return meshes
+
+
+def _flatten_mesh(mesh, path, crease_angle=180.0):
     vertices = np.asarray(mesh.vertices, np.float64)
     faces = np.asarray(mesh.faces, np.int64)
     if not np.isfinite(vertices).all():
         raise SceneError(f"scene file {path}: NaN or Inf vertex coordinates")
+    albedo = _mesh_albedo(mesh, len(vertices))
     if "vertex_normals" in mesh._cache and len(mesh.vertex_normals) == len(vertices):
-        normals = normalize_or_up(mesh.vertex_normals)  # the file's own normals
-    else:
-        normals = vertex_normals(vertices, faces)
-    return vertices, faces, normals, _mesh_albedo(mesh, len(vertices))
+        return vertices, faces, normalize_or_up(mesh.vertex_normals), albedo  # the file's own normals
+    if crease_angle == 0.0:  # flat: three vertices of its own per triangle
+        corners = faces.reshape(-1)
+        vertices, albedo = vertices[corners], albedo[corners]
+        faces = np.arange(len(corners), dtype=np.int64).reshape(-1, 3)
+    elif crease_angle < 180.0:
+        split = trimesh.graph.smooth_shade(trimesh.Trimesh(vertices, faces, process=False),
+                                           angle=np.radians(crease_angle), facet_minarea=None)
+        new_vertices = np.asarray(split.vertices, np.float64)
+        # smooth_shade reorders faces: each new vertex takes the albedo of the first original
+        # vertex at exactly its position (positions are copied, not recomputed)
+        _, first, inverse = np.unique(np.concatenate([vertices, new_vertices]), axis=0, return_index=True,
+                                      return_inverse=True)
+        albedo = albedo[first[inverse.reshape(-1)[len(vertices):]]]
+        vertices, faces = new_vertices, np.asarray(split.faces, np.int64)
+    return vertices, faces, vertex_normals(vertices, faces), albedo
 
 
 def _mesh_albedo(mesh, count):

@@ -23,9 +23,10 @@ import numpy as np
 
 from ..animation.render import frame_from_inputs
 from ..errors import InputFileError
-from ..io import buffer_digest, read_json, tonemap_srgb
+from ..formats.render import preview_image
+from ..io import buffer_digest, read_json
 from ..model.camera import Camera
-from ..pipeline import LAYERS, OUTPUT_FORMAT_VERSION, RenderSettings, render
+from ..pipeline import LAYERS, OPTIONAL_LAYERS, OUTPUT_FORMAT_VERSION, RenderSettings, render
 from ..stages.shading import noise_shifts, noise_texture
 from ..stages.shadow import default_batch_size, fit_light_frames, iter_shadow_batches
 from ..stages.ssao import dither_rotations, ssao_kernel
@@ -54,7 +55,9 @@ def shadow_maps_digest(scene, lights, settings, *, batch_size=None):
 def render_digests(result, *, shadow_maps=True):
     """Digests (name -> SHA-256 hex) of every buffer that defines ``result`` (module docstring)."""
     digests = {name: buffer_digest(result.buffers[name]) for name in LAYERS}
-    digests["preview"] = buffer_digest(tonemap_srgb(result.buffers["final"]))
+    digests["preview"] = buffer_digest(preview_image(result))
+    if "background" in result.buffers:
+        digests["background"] = buffer_digest(result.buffers["background"])
     digests["lights.directions"] = buffer_digest(np.ascontiguousarray(result.lights.directions))
     digests["lights.irradiance"] = buffer_digest(np.ascontiguousarray(result.lights.irradiance))
     for name, table in static_tables(result.settings, len(result.lights)).items():
@@ -143,7 +146,7 @@ def verify_manifest(path, *, progress=None):
             if old is not None and old != new:
                 notes.append(f"the {what}'s {key.replace('_sha256', '')} differs from the one recorded")
     rows = tuple((name, manifest["buffers"][name]["sha256"], buffer_digest(result.buffers[name]))
-                 for name in LAYERS if name in manifest["buffers"])
+                 for name in LAYERS + OPTIONAL_LAYERS if name in manifest["buffers"] and name in result.buffers)
     return VerifyReport(rows, tuple(notes))
 
 

@@ -3,7 +3,7 @@
 A new built-in scene is a constructor returning a :class:`~hybridocc.model.scene.Scene`, added
 to :data:`BUILTIN_SCENES` here (docs/architecture.md).
 """
-from ..model.scene import Scene, load_scene
+from ..model.scene import DEFAULT_CREASE_ANGLE, Scene, load_scene
 from .builtin import default_scene, plane_scene, sphere_scene
 from .study import STUDY_SCENES, fins_scene
 
@@ -12,12 +12,13 @@ __all__ = ["BUILTIN_SCENES", "default_scene", "sphere_scene", "plane_scene", "fi
 BUILTIN_SCENES = {"default": default_scene, "sphere": sphere_scene, "plane": plane_scene, **STUDY_SCENES}
 
 
-def get_scene(name_or_path):
+def get_scene(name_or_path, *, crease_angle=DEFAULT_CREASE_ANGLE):
     """A Scene as given, a built-in scene by name (``default``, ``sphere``, ``plane``, ``fins``),
-    else a mesh file path to load with :func:`~hybridocc.model.scene.load_scene`."""
+    else a mesh file path to load with :func:`~hybridocc.model.scene.load_scene` (with
+    ``crease_angle``, which only mesh files without normals use)."""
     if isinstance(name_or_path, Scene):
         return name_or_path
     key = str(name_or_path)
     if key in BUILTIN_SCENES:
         return BUILTIN_SCENES[key]()
-    return load_scene(key)
+    return load_scene(key, crease_angle=crease_angle)

@@ -119,6 +119,8 @@ class ProbeTable(NamedTuple):
     radius: np.ndarray  # angular: r_c per texel
     terms: int  # Taylor terms for the in-texel angle offsets
     guide: np.ndarray  # (G + 1,) int64: first CDF index at or above g / G of the total
+    turn_cos: float  # angular: the probe rotation R_y applied to sampled directions (1, 0: none);
+    turn_sin: float  # latlong: always (1, 0), the rotation is in col_sin / col_cos
 
 
 @ngjit
@@ -138,10 +140,15 @@ def sample_direction(t, xi1, xi2, table):
     v = 1.0 - 2.0 * (row + xi2) / height
     r = np.sqrt(u * u + v * v)
     if r == 0.0:
+        if table.turn_sin != 0.0:
+            return -table.turn_sin, 0.0, -table.turn_cos
         return 0.0, 0.0, -1.0
     sd, cd = sincos_series(np.pi * (min(r, 1.0) - radius[t]), terms)
     st = col_sin[t] * cd + col_cos[t] * sd
     ct = col_cos[t] * cd - col_sin[t] * sd
+    if table.turn_sin != 0.0:  # R_y of the probe rotation (hybridocc.model.probe.rotate_y)
+        x, z = u / r * st, -ct
+        return table.turn_cos * x + table.turn_sin * z, v / r * st, table.turn_cos * z - table.turn_sin * x
     return u / r * st, v / r * st, -ct
 
 

@@ -6,7 +6,7 @@ from .._validate import check_int, check_optional_real, check_seed
 from ..colour import luminance
 from ..errors import ParameterError
 from ..model.lights import fibonacci_directions, texel_owners
-from ..model.probe import Probe, texel_solid_angles
+from ..model.probe import Probe, latlong_column_phi, texel_solid_angles
 from . import _kernels as _k
 from .lights_level import DEFAULT_RAY_BATCH, _check_batch, _finish
 from .raycast import RayCaster, surface_points
@@ -50,17 +50,21 @@ def _probe_table(probe):
     if probe.layout == "latlong":
         edges = np.pi * np.arange(h + 1, dtype=np.float64) / h
         cos_edges = smath.cos(edges)
-        phi = 2.0 * np.pi * (np.arange(w, dtype=np.float64) + 0.5) / w
+        if probe.rotation:  # turned as texel_directions turns it: phi of the columns shifted
+            phi = latlong_column_phi(w, probe.rotation)
+        else:
+            phi = 2.0 * np.pi * (np.arange(w, dtype=np.float64) + 0.5) / w
         return _k.ProbeTable(cdf, order.astype(np.int64), colour, float(cdf[-1]), 0, w, h, cos_edges[:-1].copy(),
                            cos_edges[1:].copy(), smath.sin(phi), smath.cos(phi), empty,
-                           _series_terms(np.pi / w), guide)
+                           _series_terms(np.pi / w), guide, 1.0, 0.0)
     centres = (np.arange(w, dtype=np.float64) + 0.5) / w
     u, v = 2.0 * centres - 1.0, 1.0 - 2.0 * centres
     r = np.sqrt(v[:, None] * v[:, None] + u[None, :] * u[None, :]).ravel()
     rc = np.minimum(r, 1.0)
+    turn = smath.radians(probe.rotation)
     return _k.ProbeTable(cdf, order.astype(np.int64), colour, float(cdf[-1]), 1, w, h, empty, empty,
                        smath.sin(np.pi * rc), smath.cos(np.pi * rc), rc, _series_terms(np.pi * np.sqrt(2.0) / w),
-                       guide)
+                       guide, float(smath.cos(turn)), float(smath.sin(turn)))
 
 
 def _check_samples(samples, what="samples"):

@@ -3,10 +3,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .._validate import check_choice, check_image_size, check_int, check_optional_real, check_seed
+from .._validate import check_choice, check_image_size, check_int, check_optional_real, check_real, check_seed
 from ..model.camera import Camera
 from ..model.lights import MAX_LIGHTS, Lights
-from ..pipeline import apply_overrides, resolve_lights, resolve_view, stopwatch
+from ..model.scene import DEFAULT_CREASE_ANGLE
+from ..pipeline import apply_overrides, resolve_lights, resolve_view, result_repr, stopwatch
 from ..stages.raster import FILL_RULES, rasterize
 from ..stages.shading import reconstruct_positions
 from .lights_level import DEFAULT_RAY_BATCH, shade_lights_exact
@@ -36,6 +37,8 @@ class TruthSettings:
     seed : seeds the probe strata jitter
     fill_rule : rasterization fill rule of the G-buffer
     ray_batch : rays held in memory at once; a performance knob that changes no bit
+    probe_rotation : degrees the probe is turned about +Y (as ``RenderSettings.probe_rotation``)
+    crease_angle : shading of mesh files without normals (as ``RenderSettings.crease_angle``)
     """
 
     width: int = 640
@@ -50,6 +53,8 @@ class TruthSettings:
     seed: int = 0
     fill_rule: str = "top-left"
     ray_batch: int = DEFAULT_RAY_BATCH
+    probe_rotation: float = 0.0
+    crease_angle: float = DEFAULT_CREASE_ANGLE
 
     def __post_init__(self):
         check_image_size(self.width, self.height)
@@ -63,6 +68,8 @@ class TruthSettings:
         check_seed(self.seed)
         check_choice("fill_rule", self.fill_rule, tuple(FILL_RULES))
         check_int("ray_batch", self.ray_batch, 1024, 1 << 26)
+        check_real("probe_rotation", self.probe_rotation)
+        check_real("crease_angle", self.crease_angle, 0.0, 180.0)
 
 
 @dataclass(eq=False)
@@ -83,6 +90,9 @@ class TruthResult:
 
     def __getitem__(self, name):
         return self.buffers[name]
+
+    def __repr__(self):
+        return result_repr(self)
 
 
 def render_truth(scene="default", probe=None, *, settings=None, camera=None, light_list=None, probe_layout="auto",
@@ -109,9 +119,9 @@ def render_truth(scene="default", probe=None, *, settings=None, camera=None, lig
     settings = apply_overrides(settings, TruthSettings, overrides)
     timings = {}
     lap = stopwatch(timings)
-    scene, inputs, camera = resolve_view(scene, camera, settings)
+    scene, inputs, camera, settings = resolve_view(scene, camera, settings)
     probe, lights, inputs["probe"] = resolve_lights(probe, light_list, settings.lights, probe_layout,
-                                                    sample=settings.level == "lights")
+                                                    sample=settings.level == "lights", rotation=settings.probe_rotation)
     caster = caster or RayCaster(scene)
     lap("load")
     if gbuffer is None:

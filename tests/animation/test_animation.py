@@ -185,10 +185,10 @@ def test_a_mesh_sequence_plays_its_files_in_natural_order(tmp_path):
     assert seq.frame_count == 3 and [p.rsplit("/", 1)[-1] for p in seq.sources] == ["f1.ply", "f2.ply", "f10.ply"]
     for k in range(3):
         scene = seq.frame(k)
-        np.testing.assert_array_equal(scene.vertices, ho.load_scene(seq.sources[k]).vertices)
+        np.testing.assert_array_equal(scene.vertices, ho.load_scene(seq.sources[k], crease_angle=180).vertices)
         np.testing.assert_array_equal(scene.vertices, tube.frame(k).vertices)
     results = anim.render_animation(seq, frames=[1], settings=SMALL)
-    alone = ho.render(ho.load_scene(seq.sources[1]), light_list=results[0].lights, camera=results[0].camera,
+    alone = ho.render(ho.load_scene(seq.sources[1], crease_angle=180), light_list=results[0].lights, camera=results[0].camera,
                       settings=results[0].settings)
     assert same_bits(results[0], alone) and results[0].inputs["animation"]["file"] == seq.sources[1]
     scenes = anim.MeshSequence([tube.frame(0), tube.frame(1)], fps=24)  # in-memory frames work too

@@ -1,0 +1,87 @@
+"""Radiance RGBE (``.hdr``, ``.pic``) and Portable Float Map (``.pfm``) images, read with OpenCV.
+
+Decoding is OpenCV's (``opencv-python-headless``, ``cv2.imread`` with ``IMREAD_UNCHANGED``):
+it reads both formats, flat and run-length-encoded RGBE scanlines, colour (``PF``) and grey
+(``Pf``) PFM of either byte order, and returns the rows top first (it flips PFM's bottom-up
+rows).  This module only sniffs the file's first bytes, so that a file that is neither gets a
+message naming what was expected, and turns OpenCV's BGR into RGB.
+
+* RGBE: a texel (r, g, b, e) with e > 0 decodes to ``(r, g, b) * 2^(e - 136)`` (OpenCV's rule;
+  Radiance's own library adds 0.5 to each mantissa), e = 0 is black.  Encoding rounds each
+  channel down to a multiple of ``2^(E - 8)``, where ``2^E`` is the smallest power of two
+  above the texel's largest channel, so a channel's quantisation error is below
+  ``2^(E - 8) <= max(r, g, b) / 128``.
+* PFM: float32 values, exact; a grey map is copied into R, G and B.
+"""
+import os
+
+import numpy as np
+
+from ..errors import InputFileError
+
+__all__ = ["HDR_SUFFIXES", "sniff_image_kind", "read_hdr_rgb"]
+
+#: file name suffixes of the formats :func:`read_hdr_rgb` reads
+HDR_SUFFIXES = (".hdr", ".pic", ".pfm")
+
+_EXR_MAGIC = b"\x76\x2f\x31\x01"
+
+
+def _cv2():
+    try:
+        import cv2  # imported lazily: only .hdr / .pfm probes need it
+    except ImportError as exc:  # pragma: no cover - a declared dependency
+        raise InputFileError("reading .hdr / .pfm probes needs opencv-python-headless "
+                             "(pip install opencv-python-headless)") from exc
+    cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_SILENT)  # silent: a bad file is reported by the one-line error below, not by OpenCV's log
+    return cv2
+
+
+def sniff_image_kind(path):
+    """``"exr"``, ``"rgbe"``, ``"pfm"`` or None, from the first bytes of the file at ``path``.
+
+    Radiance files start with ``#?`` (``#?RADIANCE``, ``#?RGBE``), PFM with ``PF`` or ``Pf``
+    and a line break, OpenEXR with the bytes 76 2f 31 01.
+    """
+    try:
+        with open(path, "rb") as f:
+            head = f.read(4)
+    except OSError as exc:
+        raise InputFileError(f"cannot read {os.fspath(path)!r}: {exc.strerror}") from None
+    if head == _EXR_MAGIC:
+        return "exr"
+    if head[:2] == b"#?":
+        return "rgbe"
+    if head[:2] in (b"PF", b"Pf") and head[2:3] in (b"\n", b"\r", b" "):
+        return "pfm"
+    return None
+
+
+def read_hdr_rgb(path):
+    """The linear RGB pixels of a Radiance RGBE or PFM file, (H, W, 3) float32, row 0 at the top.
+
+    Raises
+    ------
+    InputFileError
+        Missing file, neither format, a header or body OpenCV cannot decode.
+    """
+    path = os.fspath(path)
+    if not os.path.isfile(path):
+        raise InputFileError(f"image file not found: {path!r}")
+    kind = sniff_image_kind(path)
+    if kind not in ("rgbe", "pfm"):
+        raise InputFileError(f"{path!r} is not a Radiance RGBE (.hdr, .pic: starts with '#?') or PFM "
+                             "(starts with 'PF' / 'Pf') file")
+    cv2 = _cv2()
+    try:
+        image = cv2.imread(path, cv2.IMREAD_UNCHANGED)
+    except cv2.error:
+        image = None
+    name = "Radiance RGBE" if kind == "rgbe" else "PFM"
+    if image is None or image.dtype != np.float32 or image.ndim not in (2, 3):
+        raise InputFileError(f"{path!r}: bad or truncated {name} file (header or pixels cannot be decoded)")
+    if image.ndim == 2:
+        return np.ascontiguousarray(np.repeat(image[:, :, None], 3, axis=2))
+    if image.shape[2] != 3:
+        raise InputFileError(f"{path!r}: {name} file has {image.shape[2]} channels, expected 1 or 3")
+    return np.ascontiguousarray(image[:, :, ::-1])

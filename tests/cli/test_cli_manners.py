@@ -1,0 +1,66 @@
+"""Command-line manners: --version, --shadow-batch-size, the cold-cache note, log-friendly
+progress, short reprs, one naming scheme for default output folders."""
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+import hybridocc as ho
+from hybridocc.cli import build_parser, main
+
+SMALL = ["--width", "32", "--height", "24", "--lights", "4", "--shadow-res", "32", "--ssao-samples", "4"]
+
+
+def test_version(capsys):
+    with pytest.raises(SystemExit) as info:
+        main(["--version"])
+    assert info.value.code == 0 and capsys.readouterr().out.strip() == f"hybridocc {ho.__version__}"
+
+
+def test_default_output_folders_follow_one_scheme():
+    parser = build_parser()
+    for command in ("render", "export", "truth", "animate"):
+        assert parser.parse_args([command]).out == f"out/{command}"
+
+
+def test_shadow_batch_size_is_passed_and_changes_no_bit(tmp_path):
+    digests = []
+    for batch in ("1", "3"):
+        out = tmp_path / batch
+        assert main(["render", "sphere", *SMALL, "--quiet", "--shadow-batch-size", batch, "--out", str(out)]) == 0
+        manifest = json.loads((out / "manifest.json").read_text())
+        assert manifest["settings"]["shadow_batch_size"] == int(batch)
+        digests.append({k: v["sha256"] for k, v in manifest["buffers"].items()})
+    assert digests[0] == digests[1]
+    assert main(["render", "sphere", *SMALL, "--shadow-batch-size", "0", "--out", str(tmp_path / "bad")]) == 2
+
+
+def test_progress_in_a_log_is_plain_lines_apart_from_the_result(tmp_path, capsys):
+    assert main(["render", "sphere", *SMALL, "--out", str(tmp_path / "r")]) == 0  # stderr is not a terminal here
+    err = capsys.readouterr().err
+    assert "\r" not in err and "\x1b" not in err
+    lines = err.strip().splitlines()
+    assert lines[-1].startswith(f"wrote {tmp_path / 'r'}/buffers.exr")
+    assert all(line.startswith("hybridocc: ") for line in lines[:-1]) and len(lines) >= 2
+
+
+def test_cold_cache_note_appears_only_when_most_kernels_lack_an_index(tmp_path):
+    code = ("from hybridocc.cli._progress import cold_kernels, compile_note; c, t = cold_kernels(); "
+            "print(len(c), t); compile_note(True); compile_note(False)")
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         env={**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "empty")})
+    cold, total = map(int, run.stdout.split())
+    assert total > 10 and cold == total
+    assert run.stderr.strip().splitlines() == [
+        "hybridocc: compiling kernels (once, about 20 s; later runs reuse the cache)"]
+
+
+def test_reprs_are_short_and_hold_no_arrays():
+    result = ho.render("plane", width=16, height=12, lights=2, shadow_resolution=16, ssao_samples=2)
+    for obj in (result, result.scene, result.lights, ho.default_probe(16)):
+        text = repr(obj)
+        assert len(text) < 300 and "array(" not in text, text
+    assert repr(result).startswith("RenderResult(16x12, buffers=['final'")
+    assert repr(result.scene).startswith("Scene(name='plane', vertices=81, triangles=128")
