@@ -86,3 +86,15 @@ def test_animate_takes_the_camera(tmp_path):
                  "--out", str(out)]) == 0
     camera = json.loads((out / "frame_0000" / "manifest.json").read_text())["camera"]
     assert camera["eye"] == [0.0, 1.0, 6.0] and camera["fov_y"] == 30.0
+
+
+def test_animate_turns_the_probe_once_for_every_frame(tmp_path):
+    from hybridocc.io import buffer_digest
+    out = tmp_path / "a"
+    assert main(["animate", "flag", *SMALL, "--frames", "2", "--preview", "none", "--probe-rotation", "45",
+                 "--out", str(out)]) == 0
+    expected = buffer_digest(sample_probe(default_probe().rotated(45.0), 8).irradiance)
+    for frame in ("frame_0000", "frame_0001"):
+        manifest = json.loads((out / frame / "manifest.json").read_text())
+        assert manifest["lights"]["irradiance"]["sha256"] == expected
+        assert manifest["inputs"]["probe"]["rotation_deg"] == 45.0

@@ -29,6 +29,7 @@ def test_truth_and_export_see_the_turned_probe(tmp_path):
     truth = render_truth("plane", level="lights", lights=4, width=8, height=6, probe_rotation=30.0)
     assert np.array_equal(truth.lights.irradiance, expected.irradiance)
     assert truth.inputs["probe"]["rotation_deg"] == 30.0
+    assert repr(truth).startswith("TruthResult(8x6, buffers=['final'") and "array(" not in repr(truth)
     export(tmp_path / "e", "plane", width=8, height=6, lights=4, shadow_resolution=16, ssao_samples=2,
               probe_rotation=30.0)
     oracle = json.loads((tmp_path / "e" / "oracle.json").read_text())
