@@ -17,6 +17,7 @@ import argparse
 import importlib
 import sys
 
+from .._version import __version__
 from ..errors import HybridoccError
 
 from ._commands import COMMANDS
@@ -33,6 +34,7 @@ def build_parser(command=None):
     full and the others as one-line entries -- so ``hybridocc --help`` and a subcommand import
     only what they need."""
     parser = argparse.ArgumentParser(prog="hybridocc", description="Reference renderer for hybrid self shadowing.")
+    parser.add_argument("--version", action="version", version=f"hybridocc {__version__}")
     commands = parser.add_subparsers(dest="command", required=True)
     for name, help in COMMANDS.items():
         if command is None or name == command:
