@@ -25,8 +25,14 @@ test: $(VENV)/.installed-test  ## the whole suite, slow checks included
 test-fast: $(VENV)/.installed-test  ## the suite without the slow checks
 	$(BIN)/python -m pytest -m "not slow"
 
-bench: $(VENV)/.installed  ## per-stage frame, rasterizer and animation times into benchmarks/results/
-	$(BIN)/python benchmarks/bench_frame.py
+BENCH_BASELINE ?= 1f02ffb
+bench: $(VENV)/.installed  ## frame (before/after BENCH_BASELINE), profile, llvmpipe, scaling, compile, raster, animation into benchmarks/results/
+	$(BIN)/python -m pip install --quiet -e '.[bench]' || echo "moderngl not installed: the llvmpipe column will be skipped"
+	$(BIN)/python benchmarks/bench_frame.py --baseline $(BENCH_BASELINE)
+	$(BIN)/python benchmarks/profile_shadow.py
+	$(BIN)/python benchmarks/bench_llvmpipe.py
+	$(BIN)/python benchmarks/bench_scaling.py
+	$(BIN)/python benchmarks/bench_compile.py
 	$(BIN)/python benchmarks/bench_raster.py
 	$(BIN)/python benchmarks/bench_animation.py
 

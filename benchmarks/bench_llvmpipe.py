@@ -100,7 +100,7 @@ def main():
 
     def hybrid():
         last = None
-        for _, maps in iter_shadow_batches(scene, frames, batch):
+        for _, maps in iter_shadow_batches(scene, frames, batch, reuse=True):
             last = maps[-1]
         return last
 

@@ -62,7 +62,7 @@ def main():
     camera = ho.frame_bounds(scene.bounds, args.width, args.height)
 
     def shadow_pass():
-        for _ in iter_shadow_batches(scene, frames, batch):
+        for _ in iter_shadow_batches(scene, frames, batch, reuse=True):
             pass
 
     rows = []

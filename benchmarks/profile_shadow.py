@@ -65,9 +65,9 @@ def shadow_phases(lights, resolution, repeats):
         for name, phase in phases.items():
             elapsed = 0.0
             for m in matrices:
-                maps[:] = 1.0
                 start = time.perf_counter()
-                K.draw_depth_maps(scene.vertices, tri, m, K.FILL_TOP_LEFT, maps[:len(m)], phase, checks[:len(m)])
+                K.draw_depth_maps(scene.vertices, tri, m, K.round_robin(len(m)), K.FILL_TOP_LEFT, maps[:len(m)], phase,
+                                  checks[:len(m)])
                 elapsed += time.perf_counter() - start
             if repeat:
                 best[name] = min(best.get(name, np.inf), elapsed)

@@ -18,10 +18,9 @@ written from that text alone) reproduces the bits.  In short:
   order, so the buffers do not depend on the tile size or the thread count); shadow maps are
   parallel over lights.
 """
+import numba as nb
 import numpy as np
 from numba import prange
-
-import numba as nb
 
 from ._jit import JIT_OPTIONS, ngjit, ngjit_parallel
 
@@ -43,8 +42,9 @@ POLY_COLUMNS = 7  # clipped-polygon corner: x, y, z, w (clip space), beta0, beta
 POLY_CAPACITY = 48  # a convex triangle clipped by 6 planes has <= 9 corners; room for round-off
 
 #: bounding boxes at least this many columns wide are walked row by row over the columns that
-#: may pass (span_bound); narrower ones test every pixel
-SPAN_MIN_WIDTH = 8
+#: may pass (span_bound); narrower ones test every pixel (16 rather than 8: three span_bound
+#: calls per row cost more than testing up to 15 texels, benchmarks/results/profile.md)
+SPAN_MIN_WIDTH = 16
 #: the default G-buffer tile side in pixels (benchmarks/bench_raster.py)
 DEFAULT_TILE_SIZE = 64
 
@@ -315,14 +315,28 @@ def draw_depth_map(tri, xy, sz, all_valid, fill_rule, depth, phase):
     return check
 
 
+def round_robin(n):
+    """The light order for :func:`draw_depth_maps`: prange hands each thread one contiguous
+    run of iterations, so iteration k draws light order[k], dealing the lights out round-robin
+    (thread t gets t, t + T, t + 2T, ...) and sharing runs of costly (grazing) lights between
+    the threads.  No bit depends on it."""
+    threads = max(1, min(nb.get_num_threads(), n))
+    return np.concatenate([np.arange(t, n, threads) for t in range(threads)]).astype(np.int64) if n else \
+        np.empty(0, np.int64)
+
+
 @ngjit_parallel
-def draw_depth_maps(vertices, tri, matrices, fill_rule, maps, phase, checks):
+def draw_depth_maps(vertices, tri, matrices, order, fill_rule, maps, phase, checks):
     """Orthographic depth maps of the drawable triangles tri (:func:`drawable_triangles`), one
-    per light, lights in parallel (each map drawn serially); see :func:`rasterize_depth_maps`.
-    checks (B,) int64 receives the per-map checksum of a profile phase (0 for PHASE_FULL)."""
+    per light, lights in parallel in the order ``order`` (:func:`round_robin`; each map drawn
+    serially); see :func:`rasterize_depth_maps`.  Each thread clears its map to 1 just before
+    drawing it (while it is in that core's cache), so maps may arrive uninitialised.  checks
+    (B,) int64 receives the per-map checksum of a profile phase (0 for PHASE_FULL)."""
     nv = vertices.shape[0]
     limit = GUARD_BAND * maps.shape[1]
-    for b in prange(maps.shape[0]):
+    for k in prange(order.shape[0]):
+        b = order[k]
+        maps[b] = 1.0
         xy = np.empty((nv, 2), np.int32)
         sz = np.empty(nv)
         all_valid = light_vertices(vertices, matrices, b, limit, xy, sz)
@@ -333,14 +347,15 @@ def rasterize_depth_maps(vertices, faces, matrices, fill_rule, maps):
     """Orthographic depth maps, one per light, lights in parallel (each map drawn serially).
 
     vertices (V, 3) float32, faces (F, 3) int32, matrices (B, 3, 4) float64 world ->
-    (x_texel, y_texel, depth); maps (B, R, R) float32 cleared to 1 by the caller.  No clipping:
+    (x_texel, y_texel, depth); maps (B, R, R) float32, cleared to 1 by the kernel.  No clipping:
     a triangle with a corner outside |x|, |y| <= 64 R (never, for frames fitted to the scene)
     is dropped, which keeps every edge function inside int64.  (Callers drawing several
     batches of one scene call :func:`drawable_triangles` once and :func:`draw_depth_maps`
     per batch.)
     """
     checks = np.empty(maps.shape[0], np.int64)
-    draw_depth_maps(vertices, drawable_triangles(vertices, faces), matrices, fill_rule, maps, PHASE_FULL, checks)
+    draw_depth_maps(vertices, drawable_triangles(vertices, faces), matrices, round_robin(maps.shape[0]), fill_rule,
+                    maps, PHASE_FULL, checks)
 
 
 # --------------------------------------------------------------------------- G-buffer

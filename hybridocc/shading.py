@@ -136,7 +136,7 @@ def shade_global(scene, gbuffer, camera, lights, *, shadow_resolution=512, shado
     acc_visible = np.zeros((h, w))
     timings = {"shadow_maps": 0.0, "shadow_lookup": 0.0}
     clock = time.perf_counter()
-    for start, maps in iter_shadow_batches(scene, frames, batch_size, fill_rule=fill_rule):
+    for start, maps in iter_shadow_batches(scene, frames, batch_size, fill_rule=fill_rule, reuse=True):
         now = time.perf_counter()
         timings["shadow_maps"] += now - clock
         sl = slice(start, start + len(maps))

@@ -126,22 +126,29 @@ def render_shadow_maps(scene, frames, indices=None, *, fill_rule="top-left"):
     return _draw(scene, K.drawable_triangles(scene.vertices, scene.faces), frames, indices, fill_rule_code(fill_rule))
 
 
-def _draw(scene, triangles, frames, indices, fill_code):
-    """The maps of lights ``indices`` from the scene's drawable triangles (computed once per frame)."""
+def _draw(scene, triangles, frames, indices, fill_code, maps=None):
+    """The maps of lights ``indices`` from the scene's drawable triangles (computed once per
+    frame), drawn into ``maps`` (B, R, R) float32 (a new array when None; the kernel clears it)."""
     r = frames.resolution
-    maps = np.ones((len(indices), r, r), np.float32)
+    maps = np.empty((len(indices), r, r), np.float32) if maps is None else maps
     checks = np.empty(len(indices), np.int64)
-    K.draw_depth_maps(scene.vertices, triangles, np.ascontiguousarray(frames.matrices[indices]), fill_code, maps,
-                      K.PHASE_FULL, checks)
+    K.draw_depth_maps(scene.vertices, triangles, np.ascontiguousarray(frames.matrices[indices]),
+                      K.round_robin(len(indices)), fill_code, maps, K.PHASE_FULL, checks)
     return maps
 
 
-def iter_shadow_batches(scene, frames, batch_size, *, fill_rule="top-left"):
-    """Yield ``(start, maps)`` with maps (B, R, R) float32 for lights start .. start+B-1."""
+def iter_shadow_batches(scene, frames, batch_size, *, fill_rule="top-left", reuse=False):
+    """Yield ``(start, maps)`` with maps (B, R, R) float32 for lights start .. start+B-1.
+
+    ``reuse=True`` draws every batch into one buffer (no allocation and page faults per
+    batch): each ``maps`` is then valid only until the next batch is requested."""
     if int(batch_size) != batch_size or batch_size < 1:
         raise ParameterError(f"shadow batch size must be a positive integer, got {batch_size}")
     fill_code = fill_rule_code(fill_rule)
     triangles = K.drawable_triangles(scene.vertices, scene.faces)  # shared by every batch
+    r = frames.resolution
+    buffer = np.empty((min(int(batch_size), len(frames)), r, r), np.float32) if reuse else None
     for start in range(0, len(frames), int(batch_size)):
         stop = min(start + int(batch_size), len(frames))
-        yield start, _draw(scene, triangles, frames, np.arange(start, stop), fill_code)
+        maps = None if buffer is None else buffer[:stop - start]
+        yield start, _draw(scene, triangles, frames, np.arange(start, stop), fill_code, maps)
