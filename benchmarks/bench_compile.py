@@ -4,14 +4,18 @@ the cache the first one wrote.
 
 ``NUMBA_CACHE_DIR`` points both processes at a temporary folder, so the working tree's own
 cache is neither used nor disturbed.  Each process reports its import time and its render
-time; the wall time is measured around the whole process.  Writes
+time; the wall time is measured around the whole process, and its CPU time (user + system,
+all threads) from the operating system: on a shared machine the CPU time is the steadier
+figure.  With ``--baseline REV`` the package at git revision REV runs the same two steps
+first, for comparison.  Writes
 ``benchmarks/results/compile.md`` and ``compile.json``.
 
-    python benchmarks/bench_compile.py [--warm-runs 3]
+    python benchmarks/bench_compile.py [--warm-runs 3] [--baseline 1f02ffb]
 """
 import argparse
 import json
 import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -30,42 +34,64 @@ print(json.dumps(dict(import_s=imported - start, render_s=time.perf_counter() - 
 """
 
 
-def run(cache):
+def run(cache, pythonpath=None):
     env = dict(os.environ, NUMBA_CACHE_DIR=str(cache))
+    if pythonpath:
+        env["PYTHONPATH"] = str(pythonpath) + os.pathsep + env.get("PYTHONPATH", "")
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     start = time.perf_counter()
     out = subprocess.run([sys.executable, "-c", CHILD], check=True, capture_output=True, text=True, env=env,
                          cwd=tempfile.gettempdir())
-    return dict(json.loads(out.stdout.strip().splitlines()[-1]), wall_s=time.perf_counter() - start)
+    wall = time.perf_counter() - start
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return dict(json.loads(out.stdout.strip().splitlines()[-1]), wall_s=wall, cpu_s=cpu)
+
+
+def cold_and_warm(warm_runs, pythonpath=None):
+    with tempfile.TemporaryDirectory() as cache:
+        cold = run(cache, pythonpath)
+        warm = min((run(cache, pythonpath) for _ in range(warm_runs)), key=lambda r: r["wall_s"])
+    return cold, warm
 
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--warm-runs", type=int, default=3)
+    parser.add_argument("--baseline", help="also measure the package at this git revision (first)")
     args = parser.parse_args()
     load_before = os.getloadavg()[0]
-    with tempfile.TemporaryDirectory() as cache:
-        cold = run(cache)
-        warm = min((run(cache) for _ in range(args.warm_runs)), key=lambda r: r["wall_s"])
+    rows = []
+    if args.baseline:
+        from bench_frame import extract
+
+        with tempfile.TemporaryDirectory() as tmp:
+            rows.append((f"revision {args.baseline}", *cold_and_warm(args.warm_runs, extract(args.baseline, Path(tmp)))))
+    rows.append(("this tree", *cold_and_warm(args.warm_runs)))
     load_after = os.getloadavg()[0]
     lines = [
         "# Cold compile and warm second process (default scene, 128 lights, 512^2, 640 x 480)",
         "",
-        f"`python benchmarks/bench_compile.py --warm-runs {args.warm_runs}`; {os.cpu_count()} CPUs; load average "
+        f"`python benchmarks/bench_compile.py --warm-runs {args.warm_runs}"
+        f"{' --baseline ' + args.baseline if args.baseline else ''}`; {os.cpu_count()} CPUs; load average "
         f"{load_before:.2f} before, {load_after:.2f} after.  Library render in a fresh interpreter (no files "
         "written; the CLI's own start-up is measured elsewhere).",
         "",
-        "| process | wall s | import s | render s (incl. JIT compile or cache load) | target |",
-        "|---|---|---|---|---|",
-        f"| cold (empty Numba cache) | **{cold['wall_s']:.1f}** | {cold['import_s']:.2f} | {cold['render_s']:.1f} | "
-        f"< {TARGET_COLD_S:.0f} s |",
-        f"| warm (second process, fastest of {args.warm_runs}) | **{warm['wall_s']:.2f}** | {warm['import_s']:.2f} | "
-        f"{warm['render_s']:.2f} | - |",
+        "| package | process | wall s | CPU s | import s | render s (incl. JIT compile or cache load) | target |",
+        "|---|---|---|---|---|---|---|",
     ]
+    for name, cold, warm in rows:
+        lines += [
+            f"| {name} | cold (empty Numba cache) | **{cold['wall_s']:.1f}** | {cold['cpu_s']:.1f} | "
+            f"{cold['import_s']:.2f} | {cold['render_s']:.1f} | < {TARGET_COLD_S:.0f} s |",
+            f"| {name} | warm (second process, fastest of {args.warm_runs}) | **{warm['wall_s']:.2f}** | "
+            f"{warm['cpu_s']:.2f} | {warm['import_s']:.2f} | {warm['render_s']:.2f} | - |",
+        ]
     text = "\n".join(lines) + "\n"
     RESULTS.mkdir(parents=True, exist_ok=True)
     (RESULTS / "compile.md").write_text(text)
-    (RESULTS / "compile.json").write_text(json.dumps(dict(cold=cold, warm=warm, load=[load_before, load_after]),
-                                                     indent=2) + "\n")
+    (RESULTS / "compile.json").write_text(json.dumps(dict(rows=[dict(package=n, cold=c, warm=w) for n, c, w in rows],
+                                                          load=[load_before, load_after]), indent=2) + "\n")
     print(text)
     return 0
 

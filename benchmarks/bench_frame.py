@@ -113,8 +113,7 @@ def main():
                     row = measure(config, repeats, path)
                     key = (name, json.dumps(config))
                     if key not in best or row["frame_s"] < best[key]["frame_s"]:
-                        row["peak_rss_mib"] = max(row["peak_rss_mib"], best.get(key, row)["peak_rss_mib"])
-                        best[key] = row
+                        best[key] = row  # its peak RSS too (a process that compiled peaks higher)
                     print(f"{name} {config}: {row['frame_s']:.3f} s", file=sys.stderr)
     load_after = os.getloadavg()[0]
     rows = {name: [best[(name, json.dumps(c))] for c in configs] for name in packages}

@@ -148,7 +148,7 @@ def main():
             "",
             f"**Ratio: hybridocc is {best['llvmpipe'] / best['hybridocc']:.2f}x llvmpipe's speed on the same work.**  "
             f"Sanity check: {agreement:.1%} of the last map's covered texels agree within 1e-3 in depth "
-            "(llvmpipe computes in float32 with its own snapping, so not every texel matches).",
+            "(llvmpipe transforms in float32 and snaps its own way: bit equality is not expected).",
         ]
     else:
         lines += ["", skipped]

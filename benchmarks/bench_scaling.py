@@ -5,11 +5,14 @@ triangles (icosphere subdivisions and ground cells); 640 x 480, 512^2 maps, 16 S
 Rows: triangles at 128 lights, then lights 32 .. 4096 at 100 k triangles.  Each row is the
 fastest of ``--repeats`` frames after a warm-up.  From the rows the script fits
 
-    shadow_maps  = a0 + c_tl (triangles x lights)          (per triangle-light cost)
+    shadow_maps  = a0 + c_l lights + c_tl (triangles x lights)   (per triangle-light cost)
     shadow_lookup = b0 + c_pl (covered pixels x lights)    (per pixel-light cost)
 
-by least squares and lists each row's cost per unit: a super-linear term would show as a
-per-unit cost that grows along the table.  Writes ``benchmarks/results/scaling.md`` and
+by least squares (relative errors) and lists each row's cost per unit: a super-linear term would show as a
+per-unit cost that grows along the table.  The shadow-map fit has a per-light term too
+(clearing an R x R map and transforming the vertices cost the same for few triangles as for
+many): shadow_maps = a0 + c_l lights + c_tl (triangles x lights).  ``--from-json`` rewrites
+the table and fit from a saved ``scaling.json`` without measuring.  Writes ``benchmarks/results/scaling.md`` and
 ``scaling.json``.
 
     python benchmarks/bench_scaling.py [--quick] [--repeats 2]
@@ -32,32 +35,27 @@ STAGES = ("lights", "gbuffer", "global.shadow_maps", "global.shadow_lookup", "lo
 def rows_for(quick):
     if quick:
         return [("10k", 128), ("100k", 128), ("100k", 32), ("100k", 512)]
-    return [("10k", 128), ("100k", 128), ("1M", 128), ("100k", 32), ("100k", 512), ("100k", 2048), ("100k", 4096)]
+    return [("10k", 128), ("100k", 128), ("1M", 128), ("100k", 32), ("100k", 512), ("100k", 4096)]
 
 
-def fit(x, y):
-    """Least-squares y = c0 + c1 x; returns (c0, c1)."""
-    a = np.stack([np.ones_like(x), x], axis=1)
-    return np.linalg.lstsq(a, y, rcond=None)[0]
+def fit(y, *x):
+    """Least-squares y = c0 + c1 x1 + c2 x2 + ... in relative terms (each row weighted by 1 / y,
+    so that the short rows count as much as the long ones); returns (c0, c1, ...)."""
+    a = np.stack([np.ones_like(x[0]), *x], axis=1)
+    return np.linalg.lstsq(a / y[:, None], np.ones_like(y), rcond=None)[0]
 
 
-def main():
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeats", type=int, default=2)
-    parser.add_argument("--quick", action="store_true", help="fewer, smaller rows (no 1 M, no more than 512 lights)")
-    args = parser.parse_args()
-
+def measure(rows, repeats):
     import hybridocc as ho
     from hybridocc.scene import sphere_scene
 
-    load_before = os.getloadavg()[0]
     scenes = {}
     ho.render(sphere_scene(**SCENES["10k"]), lights=4, shadow_resolution=64)  # JIT warm-up
     results = []
-    for name, lights in rows_for(args.quick):
+    for name, lights in rows:
         scene = scenes.setdefault(name, sphere_scene(**SCENES[name]))
         best = None
-        for _ in range(args.repeats):
+        for _ in range(repeats):
             result = ho.render(scene, lights=lights)
             frame = sum(result.timings[s] for s in STAGES)
             if best is None or frame < best[0]:
@@ -66,13 +64,29 @@ def main():
         results.append(dict(scene=name, triangles=scene.triangle_count, lights=lights, covered_pixels=covered,
                             frame_s=frame, timings=timings))
         print(f"{name} {lights}: {frame:.3f} s", file=sys.stderr)
-    load_after = os.getloadavg()[0]
+    return results
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=2)
+    parser.add_argument("--quick", action="store_true", help="fewer, smaller rows (no 1 M, no more than 512 lights)")
+    parser.add_argument("--from-json", help="rewrite scaling.md from this scaling.json instead of measuring")
+    args = parser.parse_args()
+    if args.from_json:
+        saved = json.loads(Path(args.from_json).read_text())
+        results, (load_before, load_after) = saved["rows"], saved["load"]
+    else:
+        load_before, results = os.getloadavg()[0], measure(rows_for(args.quick), args.repeats)
+        load_after = os.getloadavg()[0]
     tl = np.array([r["triangles"] * r["lights"] for r in results], np.float64)
     pl = np.array([r["covered_pixels"] * r["lights"] for r in results], np.float64)
     maps = np.array([r["timings"]["global.shadow_maps"] for r in results])
     lookup = np.array([r["timings"]["global.shadow_lookup"] for r in results])
-    a0, c_tl = fit(tl, maps)
-    b0, c_pl = fit(pl, lookup)
+    n_lights = np.array([r["lights"] for r in results], np.float64)
+    a0, c_l, c_tl = fit(maps, n_lights, tl)
+    b0, c_pl = fit(lookup, pl)
+    maps_fit = a0 + c_l * n_lights + c_tl * tl
     lines = [
         "# Scaling: frame time against triangles and lights (sphere scenes, 640 x 480, 512^2 maps)",
         "",
@@ -90,16 +104,17 @@ def main():
                      f"**{r['frame_s']:.3f}** | {m / t * 1e9:.2f} | {lk / p * 1e9:.2f} |")
     lines += [
         "",
-        f"Least-squares fit: shadow maps = {a0:.4f} s + {c_tl * 1e9:.2f} ns x triangles x lights; "
+        f"Least-squares fit: shadow maps = {a0:.4f} s + {c_l * 1e3:.3f} ms x lights + {c_tl * 1e9:.2f} ns x "
+        "triangles x lights; "
         f"lookups = {b0:.4f} s + {c_pl * 1e9:.2f} ns x covered pixels x lights (wall-clock ns on "
         f"{os.cpu_count()} cores).  Largest relative residual: maps "
-        f"{np.max(np.abs(maps - (a0 + c_tl * tl)) / maps):.0%}, lookups {np.max(np.abs(lookup - (b0 + c_pl * pl)) / lookup):.0%}.",
+        f"{np.max(np.abs(maps - maps_fit) / maps):.0%}, lookups {np.max(np.abs(lookup - (b0 + c_pl * pl)) / lookup):.0%}.",
     ]
     text = "\n".join(lines) + "\n"
     RESULTS.mkdir(parents=True, exist_ok=True)
     (RESULTS / "scaling.md").write_text(text)
     (RESULTS / "scaling.json").write_text(json.dumps(dict(rows=results, fit=dict(
-        maps_s=a0, per_triangle_light_s=c_tl, lookups_s=b0, per_pixel_light_s=c_pl), load=[load_before, load_after]),
+        maps_s=a0, per_light_s=c_l, per_triangle_light_s=c_tl, lookups_s=b0, per_pixel_light_s=c_pl), load=[load_before, load_after]),
         indent=2) + "\n")
     print(text)
     return 0

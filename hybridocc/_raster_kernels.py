@@ -340,7 +340,10 @@ def draw_depth_maps(vertices, tri, matrices, order, fill_rule, maps, phase, chec
         xy = np.empty((nv, 2), np.int32)
         sz = np.empty(nv)
         all_valid = light_vertices(vertices, matrices, b, limit, xy, sz)
-        checks[b] = draw_depth_map(tri, xy, sz, all_valid, fill_rule, maps[b], phase) if phase != PHASE_TRANSFORM else xy[0, 0]
+        if phase == PHASE_TRANSFORM:
+            checks[b] = all_valid
+        else:
+            checks[b] = draw_depth_map(tri, xy, sz, all_valid, fill_rule, maps[b], phase)
 
 
 def rasterize_depth_maps(vertices, faces, matrices, fill_rule, maps):

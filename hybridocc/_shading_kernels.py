@@ -72,6 +72,18 @@ def accumulate_lights(position, normal, covered, directions, irradiance, weight,
         for col in range(width):
             noise_col[b, col] = (col + shifts[b, 1]) % size
     for row in prange(height):
+        # the row's covered pixels, their positions and normals in float64, gathered once for
+        # all the batch's lights (structure of arrays: no per-light test of uncovered pixels)
+        cols = np.empty(width, np.int64)
+        pxs, pys, pzs = np.empty(width), np.empty(width), np.empty(width)
+        nxs, nys, nzs = np.empty(width), np.empty(width), np.empty(width)
+        n_cov = 0
+        for col in range(width):
+            if covered[row, col]:
+                cols[n_cov] = col
+                pxs[n_cov], pys[n_cov], pzs[n_cov] = position[row, col, 0], position[row, col, 1], position[row, col, 2]
+                nxs[n_cov], nys[n_cov], nzs[n_cov] = normal[row, col, 0], normal[row, col, 1], normal[row, col, 2]
+                n_cov += 1
         for b in range(n_lights):
             # the light's constants in locals: loaded once per row, not once per pixel (the
             # compiler cannot keep them in registers itself: the accumulators might alias them)
@@ -82,11 +94,10 @@ def accumulate_lights(position, normal, covered, directions, irradiance, weight,
             e0, e1, e2 = irradiance[b, 0], irradiance[b, 1], irradiance[b, 2]
             w_b = weight[b]
             nr = (row + shifts[b, 0]) % size
-            for col in range(width):
-                if not covered[row, col]:
-                    continue
-                px, py, pz = np.float64(position[row, col, 0]), np.float64(position[row, col, 1]), np.float64(position[row, col, 2])
-                nx, ny, nz = np.float64(normal[row, col, 0]), np.float64(normal[row, col, 1]), np.float64(normal[row, col, 2])
+            for j in range(n_cov):
+                col = cols[j]
+                px, py, pz = pxs[j], pys[j], pzs[j]
+                nx, ny, nz = nxs[j], nys[j], nzs[j]
                 cos_l = (nx * dx + ny * dy) + nz * dz
                 if cos_l <= 0.0:
                     continue
