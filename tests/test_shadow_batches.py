@@ -1,0 +1,59 @@
+"""Shadow maps do not depend on how the work is split: threads, light order, buffer reuse.
+
+The depth of a texel is the minimum over the fragments that cover it (docs/rasterization.md,
+section 10), so which thread draws a map, in which order the lights are dealt out, and whether
+a batch is drawn into a fresh or a reused buffer must leave every bit as it is.
+"""
+import numba
+import numpy as np
+import pytest
+
+from hybridocc import _raster_kernels as K
+from hybridocc.lights import sample_probe
+from hybridocc.probe import uniform_probe
+from hybridocc.scene import sphere_scene
+from hybridocc.shadow import fit_light_frames, iter_shadow_batches, render_shadow_maps
+
+
+@pytest.fixture(scope="module")
+def setup():
+    scene = sphere_scene(subdivisions=2, ground_cells=8)
+    lights = sample_probe(uniform_probe(), 9)
+    return scene, fit_light_frames(lights.directions, scene.bounds, 48)
+
+
+def test_one_thread_and_all_threads_draw_the_same_bits(setup):
+    scene, frames = setup
+    everyone = render_shadow_maps(scene, frames)
+    threads = numba.get_num_threads()
+    numba.set_num_threads(1)
+    try:
+        alone = render_shadow_maps(scene, frames)
+    finally:
+        numba.set_num_threads(threads)
+    assert (everyone < 1).any()  # the maps are not empty
+    np.testing.assert_array_equal(alone.view(np.uint32), everyone.view(np.uint32))
+
+
+def test_reused_batch_buffer_gives_the_maps_of_fresh_ones(setup):
+    scene, frames = setup
+    fresh = np.concatenate([maps for _, maps in iter_shadow_batches(scene, frames, 4)])
+    reused = np.concatenate([maps.copy() for _, maps in iter_shadow_batches(scene, frames, 4, reuse=True)])
+    np.testing.assert_array_equal(reused.view(np.uint32), fresh.view(np.uint32))
+    np.testing.assert_array_equal(fresh.view(np.uint32), render_shadow_maps(scene, frames).view(np.uint32))
+
+
+def test_any_light_order_fills_each_light_s_own_map(setup):
+    scene, frames = setup
+    tri = K.drawable_triangles(scene.vertices, scene.faces)
+    n = len(frames)
+    maps = np.full((n, frames.resolution, frames.resolution), np.nan, np.float32)  # the kernel clears
+    checks = np.empty(n, np.int64)
+    K.draw_depth_maps(scene.vertices, tri, np.ascontiguousarray(frames.matrices), np.arange(n)[::-1].copy(),
+                      K.FILL_TOP_LEFT, maps, K.PHASE_FULL, checks)
+    np.testing.assert_array_equal(maps.view(np.uint32), render_shadow_maps(scene, frames).view(np.uint32))
+
+
+def test_round_robin_is_a_permutation():
+    for n in (0, 1, 2, 5, 32):
+        assert sorted(K.round_robin(n).tolist()) == list(range(n))
