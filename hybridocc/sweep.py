@@ -547,11 +547,11 @@ class _Cluster:
         count = self.workers or cores
         if self.processes:
             cluster = distributed.LocalCluster(n_workers=count, threads_per_worker=1, processes=True,
-                                               dashboard_address=None, silence_logs=logging.ERROR)
+                                               dashboard_address=":0", silence_logs=logging.ERROR)
             self.description = f"local cluster: {count} worker process{'es' if count > 1 else ''}, 1 thread each"
         else:
             cluster = distributed.LocalCluster(n_workers=1, threads_per_worker=count, processes=False,
-                                               dashboard_address=None, silence_logs=logging.ERROR)
+                                               dashboard_address=":0", silence_logs=logging.ERROR)
             self.description = f"local cluster: 1 worker, {count} thread{'s' if count > 1 else ''}"
         if self.numba_threads is None:
             self.numba_threads = 1
