@@ -19,16 +19,22 @@ image, so the sweep, not the image, is what is budgeted):
   configuration only, to see whether AO alone is competitive when the probe has no sun;
 * metrics per image against the truth: relative RMSE, mean absolute error (linear units),
   SSIM (scikit-image, Wang et al. settings, data range = truth max - min), and time per frame
-  (gbuffer + global + local + combine as the pipeline reports them; 'lights' is per probe);
+  (gbuffer + global + local + combine as the pipeline reports them, on the sweep worker that
+  rendered the entry: one Numba thread on the default local cluster; 'lights' is per probe);
 * light bleeding (fins): the region where the global part's visibility exceeds the exact
   visibility of the same lights by more than 0.05; errors there with and without the local
   part, and the signed relative bias ``mean(x - y) / mean(y)``.
+
+The renders and truths are one sweep (:mod:`hybridocc.sweep`, docs/sweep.md) into a store:
+they run on a local Dask cluster (or ``--scheduler``), and a rerun with ``--store DIR`` skips what
+is there; the metrics are computed afterwards from the store's entries.
 
 Writes ``benchmarks/results/accuracy.md``, ``accuracy.json``, ``accuracy.png`` (curves) and
 ``accuracy_fins.png`` (bleeding images).
 
     python benchmarks/accuracy.py            # the study (~10-15 min on 2 cores)
     python benchmarks/accuracy.py --quick    # a 1-minute smoke run (small images and sweeps)
+    python benchmarks/accuracy.py --store refs/accuracy --workers 2   # keep the store; resume
 """
 import argparse
 import json
@@ -56,11 +62,35 @@ def configurations(lights, resolutions, base_lights, base_res):
     return configs
 
 
-def get_scene(name):
-    import hybridocc as ho
-    from hybridocc.study_scenes import STUDY_SCENES
+def sweep_spec(scenes, *, width, height, samples, repeats, configs):
+    """The study's renders and truths as a sweep spec (listed entries): per scene and probe the
+    truth at level "probe", the truth at level "lights" for each N, and the renders; the
+    uniform probe gets the baseline only.  The truths come first: they are the longest entries,
+    so starting them first balances the workers."""
+    truths, lights_truths, renders = [], [], []
+    for name in scenes:
+        for probe, grid in (("uniform", [(BASE_LIGHTS, BASE_RES, NOISE_ON)]), ("default", configs)):
+            truths.append({"scene": name, "probe": probe, "method": "truth", "level": "probe", "samples": samples,
+                           "repeats": repeats})
+            lights_truths += [{"scene": name, "probe": probe, "method": "truth", "level": "lights", "lights": n}
+                              for n in sorted({n for n, _, _ in grid})]
+            renders += [{"scene": name, "probe": probe, "method": "render", "lights": n, "shadow_res": r,
+                         "noise_radius": noise} for n, r, noise in grid]
+    return {"sweep": {"name": "accuracy"}, "fixed": {"width": width, "height": height},
+            "entries": truths + lights_truths + renders}
 
-    return STUDY_SCENES[name]() if name in STUDY_SCENES else ho.get_scene(name)
+
+def entry_lookup(spec, keys, store):
+    """``(scene, probe, what) -> StoreEntry`` for the points of ``spec`` (``what``: "truth_probe",
+    ("truth_lights", N) or (N, R, noise))."""
+    table = {}
+    for point, key in zip(spec["entries"], keys):
+        if point["method"] == "render":
+            what = (point["lights"], point["shadow_res"], point["noise_radius"])
+        else:
+            what = "truth_probe" if point["level"] == "probe" else ("truth_lights", point["lights"])
+        table[(point["scene"], point["probe"], what)] = store.entry(key)
+    return table
 
 
 def relative_bias(image, reference, mask):
@@ -69,8 +99,9 @@ def relative_bias(image, reference, mask):
     return float((x - y).mean() / y.mean()) if mask.any() and y.mean() > 0 else float("nan")
 
 
-def study_scene(name, probe, probe_name, *, width, height, samples, repeats, configs, log, exact_ao=None):
-    """Truths, renders and metrics of one scene; returns (rows, scene summary, images for figures).
+def study_scene(name, probe, probe_name, *, width, height, samples, repeats, configs, log, entries, exact_ao=None):
+    """Metrics of one scene from its truths and renders in the store (``entries``, see
+    :func:`entry_lookup`); returns (rows, scene summary, images for figures).
 
     ``exact_ao``: (H, W) ray-cast ambient occlusion (the visibility of the truth under a uniform
     probe); adds the variant "ideal_ao" = exact AO x the truth's unshadowed light.
@@ -78,29 +109,27 @@ def study_scene(name, probe, probe_name, *, width, height, samples, repeats, con
     import hybridocc as ho
     from hybridocc import truth
 
-    scene = get_scene(name)
+    scene = ho.get_scene(name)
     cam = ho.frame_bounds(scene.bounds, width, height)
     g = ho.rasterize(scene, cam)
     covered = g.covered
-    caster = truth.RayCaster(scene)
-    clock = time.perf_counter()
-    tb = truth.render_truth(scene, probe, camera=cam, gbuffer=g, caster=caster, level="probe", samples=samples,
-                            repeats=repeats)
-    truth_b_s = time.perf_counter() - clock
+    entry = entries[(name, probe_name, "truth_probe")]
+    tb, manifest = entry.outputs, entry.manifest
+    truth_b_s = sum(manifest["timings_s"].values())
+    stats = manifest["truth"]
     ref = tb["final"]
     log(f"  {name}/{probe_name}: truth level probe, M = {samples} x {repeats}: {truth_b_s:.1f} s, "
-        f"{tb.stats['rays'] / 1e6:.1f} M rays, relative standard error {tb.stats['relative_stderr']:.2e}")
+        f"{stats['rays'] / 1e6:.1f} M rays, relative standard error {stats['relative_stderr']:.2e}")
     summary = {"scene": name, "probe": probe_name, "triangles": int(scene.triangle_count),
-               "covered_pixels": int(covered.sum()), "truth_probe_s": truth_b_s, "truth": tb.stats}
+               "covered_pixels": int(covered.sum()), "truth_probe_s": truth_b_s, "truth": stats}
     lights_needed = sorted({n for n, _, _ in configs})
     light_sets, truth_a, unshadowed = {}, {}, {}
-    points = truth.surface_points(scene, g, cam)
     summary["truth_lights_s"] = {}
     for n in lights_needed:
         light_sets[n] = ho.sample_probe(probe, n)
-        clock = time.perf_counter()
-        truth_a[n] = truth.shade_lights_exact(scene, g, cam, light_sets[n], caster=caster, points=points)
-        summary["truth_lights_s"][n] = time.perf_counter() - clock
+        entry = entries[(name, probe_name, ("truth_lights", n))]
+        truth_a[n] = entry.outputs
+        summary["truth_lights_s"][n] = sum(entry.manifest["timings_s"].values())
         clock = time.perf_counter()
         unshadowed[n] = (truth.unshadowed_global(g, cam, light_sets[n]), time.perf_counter() - clock)
         light_error = truth.error_metrics(truth_a[n]["global"], ref)
@@ -116,8 +145,8 @@ def study_scene(name, probe, probe_name, *, width, height, samples, repeats, con
                      "ssim": m["ssim"], "rel_bias": relative_bias(tb["unshadowed"] * exact_ao[..., None], ref,
                                                                   covered)})
     for n, res, noise in configs:
-        r = ho.render(scene, probe, camera=cam, light_list=light_sets[n], shadow_resolution=res, noise_radius=noise)
-        t = r.timings
+        entry = entries[(name, probe_name, (n, res, noise))]
+        r, t = entry.outputs, entry.manifest["timings_s"]
         frame_hybrid = t["gbuffer"] + t["global"] + t["local"] + t["combine"]
         unsh, unsh_s = unshadowed[n]
         ao_only = unsh * r["ao"][..., None]
@@ -342,7 +371,8 @@ def findings(rows, summaries, base_lights, base_res, lights, resolutions):
 def write_report(rows, summaries, meta, path_md, base_lights, base_res, lights, resolutions):
     lines = ["# Accuracy of hybrid self shadowing against the ray-cast ground truth", "",
              f"Command: `{meta['command']}`.  {meta['width']} x {meta['height']}, machine {meta['machine']}, "
-             f"{meta['threads']} Numba threads, Python {meta['python']}; total {meta['total_s'] / 60:.1f} min.  "
+             f"{meta.get('cluster') or str(meta.get('threads')) + ' Numba threads'}, Python {meta['python']}; "
+             f"total {meta['total_s'] / 60:.1f} min.  "
              "Times are wall-clock on shared cores (other jobs ran beside this one), so treat them as rough.", "",
              "Truth = level 'probe' of `hybridocc.truth` (docs/truth.md): the probe's direct light with exact "
              "visibility (Embree), stratified importance sampling.  Errors are over covered pixels; SSIM over the "
@@ -469,7 +499,7 @@ def plot(rows, summaries, images, path_png, path_fins, lights, resolutions, base
         ao = [r for r in rows if r["scene"] == s["scene"] and r["probe"] == "default" and r["variant"] == "ao_only"]
         a.scatter([r["frame_s"] for r in ao], [r["rel_rmse"] for r in ao], color=colours.get(s["scene"], "k"),
                   marker="x", s=20, label=f"{s['scene']} AO alone")
-    a.set(xscale="log", yscale="log", xlabel="seconds per frame (2 cores)", ylabel="rel. RMSE",
+    a.set(xscale="log", yscale="log", xlabel="seconds per frame (one sweep worker)", ylabel="rel. RMSE",
           title="error vs time (all grid points, noise on)")
     a.legend(fontsize=6, ncol=2)
     fig.tight_layout()
@@ -510,6 +540,13 @@ def main(argv=None):
     parser.add_argument("--out", default=str(RESULTS))
     parser.add_argument("--from-json", default=None, metavar="FILE",
                         help="only rewrite accuracy.md and accuracy.png from an earlier accuracy.json")
+    parser.add_argument("--store", default=None, metavar="DIR",
+                        help="the sweep's store of renders and truths; a rerun reuses what is there "
+                             "(default: a temporary directory, removed afterwards)")
+    parser.add_argument("--workers", type=int, default=None, metavar="N",
+                        help="local cluster size (default: hybridocc.sweep's, one worker per core)")
+    parser.add_argument("--threads", action="store_true", help="local cluster of threads instead of processes")
+    parser.add_argument("--scheduler", default=None, metavar="ADDRESS", help="an existing Dask scheduler")
     args = parser.parse_args(argv)
     if args.from_json:
         data = json.loads(Path(args.from_json).read_text())
@@ -522,8 +559,6 @@ def main(argv=None):
         plot(rows, data["truth"], {}, out / "accuracy.png", out / "accuracy_fins.png", tuple(meta["lights"]),
              tuple(meta["resolutions"]), BASE_LIGHTS, BASE_RES)
         return 0
-    import numba
-
     import hybridocc as ho
 
     quick = args.quick
@@ -540,23 +575,48 @@ def main(argv=None):
     def log(message):
         print(f"[{time.perf_counter() - start:7.1f} s] {message}", file=sys.stderr, flush=True)
 
-    ho.render("sphere", width=32, height=24, lights=4, shadow_resolution=32)  # JIT warm-up (cached on disk)
-    rows, summaries, fins_images = [], [], {}
-    probes = [("default", ho.default_probe())]
-    uniform = ho.uniform_probe(1.0, width=256)
-    controls = []
-    for name in args.scenes:
-        # control first: under a uniform probe the truth's visibility is the exact (ray-cast,
-        # cosine-weighted, unbounded) ambient occlusion, used below as "ideal AO"
-        r_u, s_u, images_u = study_scene(name, uniform, "uniform", width=width, height=height, samples=samples,
-                                         repeats=args.repeats, configs=[(BASE_LIGHTS, BASE_RES, NOISE_ON)], log=log)
-        controls.append((r_u, s_u))
-        r, s, images = study_scene(name, probes[0][1], "default", width=width, height=height, samples=samples,
-                                   repeats=args.repeats, configs=configs, log=log, exact_ao=images_u["visibility"])
-        rows += r
-        summaries.append(s)
-        if name == "fins":
-            fins_images = images
+    from hybridocc import sweep
+    from hybridocc.store import Store
+
+    spec = sweep_spec(args.scenes, width=width, height=height, samples=samples, repeats=args.repeats,
+                      configs=configs)
+    planned = sweep.plan(sweep.parse_spec(spec))
+    scratch = None
+    if args.store is None:
+        import tempfile
+
+        scratch = tempfile.mkdtemp(prefix="hybridocc-accuracy-")
+    store = Store(args.store or Path(scratch) / "store", create=True)
+    try:
+        summary = sweep.run_sweep(spec, store, scheduler=args.scheduler, workers=args.workers,
+                                  processes=None if args.scheduler else not args.threads, progress=True)
+        log(summary.format())
+        if not summary.ok:
+            return 1
+        entries = entry_lookup(spec, planned.keys, store)
+        rows, summaries, fins_images = [], [], {}
+        probes = [("default", sweep.resolve_probe_source("default")[0] or ho.default_probe())]
+        uniform = sweep.resolve_probe_source("uniform")[0]
+        controls = []
+        for name in args.scenes:
+            # control first: under a uniform probe the truth's visibility is the exact (ray-cast,
+            # cosine-weighted, unbounded) ambient occlusion, used below as "ideal AO"
+            r_u, s_u, images_u = study_scene(name, uniform, "uniform", width=width, height=height, samples=samples,
+                                             repeats=args.repeats, configs=[(BASE_LIGHTS, BASE_RES, NOISE_ON)],
+                                             log=log, entries=entries)
+            controls.append((r_u, s_u))
+            r, s, images = study_scene(name, probes[0][1], "default", width=width, height=height, samples=samples,
+                                       repeats=args.repeats, configs=configs, log=log, entries=entries,
+                                       exact_ao=images_u["visibility"])
+            rows += r
+            summaries.append(s)
+            if name == "fins":
+                fins_images = images
+    finally:
+        if scratch is not None:
+            import shutil
+
+            shutil.rmtree(scratch, ignore_errors=True)
     for r_u, s_u in controls:
         rows += r_u
         summaries.append(s_u)
@@ -564,7 +624,8 @@ def main(argv=None):
     command = "python benchmarks/accuracy.py" + (" " + " ".join(argv if argv is not None else sys.argv[1:])).rstrip()
     meta = {"command": command.strip(), "width": width, "height": height, "samples": samples, "repeats": args.repeats,
             "lights": list(lights), "resolutions": list(resolutions), "machine": platform.machine(),
-            "threads": numba.get_num_threads(), "python": platform.python_version(), "total_s": total}
+            "cluster": summary.cluster, "sweep_s": summary.wall_s, "entries": summary.entries,
+            "python": platform.python_version(), "total_s": total}
     (out / "accuracy.json").write_text(json.dumps({"meta": meta, "truth": summaries, "rows": rows}, indent=1,
                                                   default=float) + "\n")
     write_report(rows, summaries, meta, out / "accuracy.md", BASE_LIGHTS, BASE_RES, lights, resolutions)
