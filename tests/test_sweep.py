@@ -57,6 +57,18 @@ def test_the_bits_do_not_depend_on_the_workers(one_worker, tmp_path, workers, pr
     summary = sweep.run_sweep(SIX, tmp_path / "store", workers=workers, processes=processes)
     assert summary.ok and len(summary.rendered) == 6
     assert digests(tmp_path / "store") == one_worker[1]
+    report = sweep.verify_store(tmp_path / "store", workers=workers, processes=processes)  # truths, exports too
+    assert report.ok and sorted(row[1] for row in report.rows) == ["export"] * 2 + ["render"] * 2 + ["truth"] * 2
+
+
+def test_an_existing_scheduler_is_used_by_its_address(tmp_path):
+    from distributed import LocalCluster
+
+    with LocalCluster(n_workers=1, threads_per_worker=2, processes=False, dashboard_address=":0",
+                      silence_logs=50) as cluster:
+        summary = sweep.run_sweep({"fixed": TINY, "axes": {"scene": ["plane", "sphere"]}}, tmp_path / "store",
+                                  scheduler=cluster.scheduler_address)
+    assert summary.ok and len(summary.rendered) == 2 and cluster.scheduler_address in summary.cluster
 
 
 @pytest.mark.slow
@@ -70,7 +82,7 @@ def test_a_worker_killed_mid_sweep_then_a_rerun_completes_the_store(tmp_path):
                "axes": {"scene": ["sphere", "fins", "plane"], "seed": [0, 1, 2, 3]}}
     reference = sweep.run_sweep(heavier, tmp_path / "reference", workers=1)
     killed, outcome = [], {}
-    cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None, silence_logs=50)
+    cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0", silence_logs=50)
     client = Client(cluster)
 
     def run():
