@@ -69,12 +69,10 @@ def _distributed():
 
 
 def _render_fields():
-
     return {f.name for f in fields(RenderSettings)}
 
 
 def _truth_fields():
-
     return {f.name for f in fields(TruthSettings)}
 
 
@@ -224,15 +222,13 @@ class _Resolver:
                                  f"animation ({', '.join(BUILTIN_ANIMATIONS)}) nor a mesh file")
         return os.fspath(path.absolute())
 
-    def scene(self, source):
-        if source not in self._scenes:
-
-            self._scenes[source] = get_scene(source)
-        return self._scenes[source]
+    def scene(self, source, crease_angle):
+        if (source, crease_angle) not in self._scenes:
+            self._scenes[source, crease_angle] = get_scene(source, crease_angle=crease_angle)
+        return self._scenes[source, crease_angle]
 
     def animation(self, name):
         if name not in self._animations:
-
             self._animations[name] = get_animation(name)
         return self._animations[name]
 
@@ -342,12 +338,11 @@ def plan(spec):
             elif frame is not None:
                 raise ParameterError(f"scene {scene_text!r} is not an animation: it has no frame")
             else:
-                scene = resolver.scene(scene_source)
+                scene = resolver.scene(scene_source, settings.crease_angle)
                 camera = frame_bounds(scene.bounds, settings.width, settings.height)
             _, probe_info = resolver.probe(probe_source, layout)
             shadow_maps = point.get("shadow_maps")
             if method == "export":
-
                 shadow_maps = parse_shadow_maps(shadow_maps, settings.lights)
             elif shadow_maps is not None:
                 raise ParameterError("shadow_maps applies to method export only")
@@ -415,15 +410,12 @@ def produce(entry, directory):
     method, camera = task["method"], Camera.from_dict(inputs["camera"])
     probe, _ = resolve_probe_source(task["probe"], task["probe_layout"])
     if task["frame"] is not None:
-
         scene = get_animation(task["scene"]).frame(task["frame"])
     else:
         scene = task["scene"]
     if method == "render":
-
         settings = RenderSettings(**task["settings"])
         if task["frame"] is not None:
-
             (result,) = iter_render_animation(get_animation(task["scene"]), probe, frames=[task["frame"]],
                                               settings=settings, camera=camera)
         else:
@@ -431,13 +423,11 @@ def produce(entry, directory):
         _check_inputs(result.inputs, inputs)
         manifest = write_render(result, directory)
     elif method == "truth":
-
         result = render_truth(scene, probe, settings=TruthSettings(**task["settings"]), camera=camera,
                               probe_layout=task["probe_layout"])
         _check_inputs(result.inputs, inputs)
         manifest = write_truth(result, directory)
     else:
-
         oracle = export(directory, scene, probe, settings=RenderSettings(**task["settings"]), camera=camera,
                         probe_layout=task["probe_layout"], shadow_maps=task["shadow_maps"])
         _check_inputs(oracle["inputs"], inputs)
@@ -513,7 +503,6 @@ class _Cluster:
             raise ParameterError(f"numba_threads must be an integer >= 1, got {numba_threads!r}")
 
     def __enter__(self):
-
         distributed = _distributed()
         if self.client is not None:
             self.description = f"client {self.client}"
@@ -530,11 +519,11 @@ class _Cluster:
         count = self.workers or cores
         if self.processes:
             cluster = distributed.LocalCluster(n_workers=count, threads_per_worker=1, processes=True,
-                                               dashboard_address=None, silence_logs=logging.ERROR)
+                                               dashboard_address=":0", silence_logs=logging.ERROR)
             self.description = f"local cluster: {count} worker process{'es' if count > 1 else ''}, 1 thread each"
         else:
             cluster = distributed.LocalCluster(n_workers=1, threads_per_worker=count, processes=False,
-                                               dashboard_address=None, silence_logs=logging.ERROR)
+                                               dashboard_address=":0", silence_logs=logging.ERROR)
             self.description = f"local cluster: 1 worker, {count} thread{'s' if count > 1 else ''}"
         if self.numba_threads is None:
             self.numba_threads = 1

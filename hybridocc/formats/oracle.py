@@ -207,7 +207,6 @@ def oracle_arrays(result, scene, *, shadow_maps=None):
 
 
 def _parameters(result, scene, arrays):
-
     settings, camera = result.settings, result.camera
     proj = camera.projection_matrix
     radius = float(result.inputs.get("ssao_radius", settings.ssao_radius_for(scene)))
@@ -230,7 +229,6 @@ def _parameters(result, scene, arrays):
 
 
 def _array_entry(name, array):
-
     entry = describe_buffer(array)
     entry.update(npy=f"{name}.npy", bin=f"{name}.bin", byte_order="little")
     entry["description"] = DESCRIPTIONS.get(name) or OUTPUT_DESCRIPTIONS.get(name[len(OUTPUT_PREFIX):], "")
@@ -358,30 +356,23 @@ class Export:
 
     @property
     def settings(self):
-
         return RenderSettings(**self.meta["settings"])
 
     @property
     def camera(self):
-
-        c = self.parameters["camera"]
-        return Camera(tuple(c["eye"]), tuple(c["target"]), tuple(c["up"]), c["fov_y"], c["near"], c["far"],
-                      c["width"], c["height"])
+        return Camera.from_dict(self.parameters["camera"])
 
     @property
     def scene(self):
-
         return Scene(self["scene_vertices"], self["scene_indices"], self["scene_normals"], self["scene_albedo"],
                      self.parameters["scene"]["name"])
 
     @property
     def lights(self):
-
         return Lights(self["light_directions"], self["light_irradiance"])
 
     @property
     def frames(self):
-
         return ShadowFrames(self["shadow_matrices"], self["shadow_texel_size"], self["shadow_depth_range"],
                             int(self.parameters["shadow"]["resolution"]))
 

@@ -130,7 +130,6 @@ class StoreEntry:
 
     @property
     def manifest(self):
-
         return read_json(self.path / "manifest.json")
 
     @property
@@ -138,7 +137,6 @@ class StoreEntry:
         """The RenderSettings (render, export) or TruthSettings (truth) of the entry."""
         settings = self.meta["task"]["settings"]
         if self.method == "truth":
-
             return TruthSettings(**settings)
 
         return RenderSettings(**settings)
@@ -154,7 +152,6 @@ class StoreEntry:
     def outputs(self):
         """Every buffer of the entry: buffers.exr's layers (and truth_extra.exr's, for a truth)."""
         if self._outputs is None:
-
             layers = read_exr(self.path / "buffers.exr")
             extra = self.path / "truth_extra.exr"
             if extra.is_file():
@@ -272,7 +269,6 @@ class Store:
         return "valid", ""
 
     def _read_meta(self, key):
-
         return read_json(self.path(key) / ENTRY_NAME)
 
     def resolve_key(self, text):
