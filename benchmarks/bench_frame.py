@@ -94,12 +94,14 @@ def main():
     parser.add_argument("--rounds", type=int, default=2, help="processes per configuration and package")
     parser.add_argument("--baseline", help="also measure the package at this git revision, alternating")
     parser.add_argument("--quick", action="store_true", help="only 128 lights, one repeat, one round")
+    parser.add_argument("--first", type=int, help="only the first N configurations")
+    parser.add_argument("--name", default="frame", help="results file stem (default: frame)")
     parser.add_argument("--one", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.one:
         run_one(json.loads(args.one), args.repeats)
         return 0
-    configs = CONFIGS[:1] if args.quick else CONFIGS
+    configs = CONFIGS[:1] if args.quick else CONFIGS[:args.first]
     repeats, rounds = (1, 1) if args.quick else (args.repeats, args.rounds)
     load_before = os.getloadavg()[0]
     with tempfile.TemporaryDirectory() as tmp:
@@ -125,7 +127,7 @@ def main():
         f"{platform.python_version()}; load average {load_before:.2f} before, {load_after:.2f} after.  Times in "
         f"seconds, fastest of {repeats} frames x {rounds} processes per row, after JIT warm-up; 'lights' is the "
         "probe sampling (once per probe in an animation).  "
-        f"`python benchmarks/bench_frame.py{' --baseline ' + args.baseline if args.baseline else ''}`",
+        f"`python {' '.join(['benchmarks/bench_frame.py'] + sys.argv[1:])}`",
         "",
     ]
     lines += table(rows["after"], "This tree")
@@ -139,8 +141,8 @@ def main():
                          f"{ratio('global.shadow_maps'):.2f}x | {ratio('global.shadow_lookup'):.2f}x | "
                          f"**{b['frame_s'] / a['frame_s']:.2f}x** |")
     RESULTS.mkdir(parents=True, exist_ok=True)
-    (RESULTS / "frame.md").write_text("\n".join(lines) + "\n")
-    (RESULTS / "frame.json").write_text(json.dumps(dict(rows=rows, load=[load_before, load_after],
+    (RESULTS / f"{args.name}.md").write_text("\n".join(lines) + "\n")
+    (RESULTS / f"{args.name}.json").write_text(json.dumps(dict(rows=rows, load=[load_before, load_after],
                                                         baseline=args.baseline), indent=2, sort_keys=True) + "\n")
     print("\n".join(lines))
     return 0

@@ -52,6 +52,7 @@ def shadow_phases(lights, resolution, repeats):
     scene = ho.default_scene()
     frames = fit_light_frames(ho.sample_probe(ho.default_probe(), lights).directions, scene.bounds, resolution)
     batch = default_batch_size(resolution, lights)
+    K.drawable_triangles(scene.vertices, scene.faces)  # compile or load from the cache
     start = time.perf_counter()
     tri = K.drawable_triangles(scene.vertices, scene.faces)
     per_frame = time.perf_counter() - start
@@ -60,18 +61,26 @@ def shadow_phases(lights, resolution, repeats):
     matrices = [np.ascontiguousarray(frames.matrices[s:s + batch]) for s in range(0, lights, batch)]
     maps = np.ones((batch, resolution, resolution), np.float32)
     checks = np.empty(batch, np.int64)
-    best = {}
+    best, best_cpu = {}, {}
     for repeat in range(repeats + 1):  # the first round compiles / loads the cache
         for name, phase in phases.items():
-            elapsed = 0.0
+            elapsed = cpu = 0.0
             for m in matrices:
-                start = time.perf_counter()
+                start, start_cpu = time.perf_counter(), cpu_seconds()
                 K.draw_depth_maps(scene.vertices, tri, m, K.round_robin(len(m)), K.FILL_TOP_LEFT, maps[:len(m)], phase,
                                   checks[:len(m)])
                 elapsed += time.perf_counter() - start
+                cpu += cpu_seconds() - start_cpu
             if repeat:
                 best[name] = min(best.get(name, np.inf), elapsed)
-    return per_frame, best, scene.triangle_count
+                best_cpu[name] = min(best_cpu.get(name, np.inf), cpu)
+    return per_frame, best, best_cpu, scene.triangle_count
+
+
+def cpu_seconds():
+    """User + system CPU time of this process, all threads (waiting for a core does not count)."""
+    t = os.times()
+    return t.user + t.system
 
 
 def main():
@@ -82,7 +91,7 @@ def main():
     args = parser.parse_args()
     load_before = os.getloadavg()[0]
     stages = stage_times(args.lights, args.resolution, args.repeats)
-    per_frame, phases, triangles = shadow_phases(args.lights, args.resolution, args.repeats)
+    per_frame, phases, phases_cpu, triangles = shadow_phases(args.lights, args.resolution, args.repeats)
     load_after = os.getloadavg()[0]
     frame = sum(stages.values())
     lines = [
@@ -103,18 +112,22 @@ def main():
     lines += [
         "## Inside the shadow-map pass",
         "",
-        "The kernel stopped after each phase (cumulative time; the increment is the phase's cost). "
+        "The kernel stopped after each phase (cumulative time; the increment is the phase's cost), "
+        "wall clock and CPU time (both threads; on a shared machine the steadier of the two: time spent "
+        "waiting for a core does not count). "
         f"Per frame, before any light: the drawable-triangle list (canonical corners) {per_frame * 1e3:.1f} ms.",
         "",
-        "| phase | cumulative s | phase s | share | ns per triangle-light |",
-        "|---|---|---|---|---|",
+        "| phase | cumulative wall s | phase wall s | cumulative CPU s | phase CPU s | CPU share | "
+        "CPU ns per triangle-light |",
+        "|---|---|---|---|---|---|---|",
     ]
-    previous = 0.0
+    previous = previous_cpu = 0.0
     pairs = triangles * args.lights
     for name, t in phases.items():
-        lines.append(f"| {name} | {t:.3f} | {t - previous:.3f} | {(t - previous) / phases['full']:.0%} | "
-                     f"{(t - previous) / pairs * 1e9 * os.cpu_count():.1f} core-ns |")
-        previous = t
+        c = phases_cpu[name]
+        lines.append(f"| {name} | {t:.3f} | {t - previous:.3f} | {c:.3f} | {c - previous_cpu:.3f} | "
+                     f"{(c - previous_cpu) / phases_cpu['full']:.0%} | {(c - previous_cpu) / pairs * 1e9:.1f} |")
+        previous, previous_cpu = t, c
     lines.append(f"\nShadow pass: {pairs / phases['full'] / 1e6:.1f} M triangles/s.")
     RESULTS.mkdir(parents=True, exist_ok=True)
     text = "\n".join(lines) + "\n"
@@ -122,7 +135,8 @@ def main():
     if notes.exists():
         text += "\n" + notes.read_text()
     (RESULTS / "profile.md").write_text(text)
-    (RESULTS / "profile.json").write_text(json.dumps(dict(stages=stages, shadow_phases=phases, per_frame_s=per_frame,
+    (RESULTS / "profile.json").write_text(json.dumps(dict(stages=stages, shadow_phases=phases,
+                                                          shadow_phases_cpu=phases_cpu, per_frame_s=per_frame,
                                                           load=[load_before, load_after], lights=args.lights,
                                                           resolution=args.resolution), indent=2) + "\n")
     print(text)
