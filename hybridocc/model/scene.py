@@ -26,6 +26,7 @@ import trimesh
 
 from ..colour import srgb_to_linear
 from ..errors import InputFileError, SceneError
+from .crease import crease_split
 
 DEFAULT_ALBEDO = 0.8
 
@@ -199,8 +200,8 @@ def mesh_part(mesh, albedo, *, crease_degrees=None):
     caps get flat normals; None keeps the mesh's shared vertices (smooth shading).
     """
     if crease_degrees is not None:
-        mesh = trimesh.graph.smooth_shade(mesh, angle=np.radians(crease_degrees), facet_minarea=None)
-    vertices = np.asarray(mesh.vertices, np.float64)
-    faces = np.asarray(mesh.faces, np.int64)
+        vertices, faces = crease_split(mesh, crease_degrees)  # a CPU-independent order (crease.py)
+    else:
+        vertices, faces = np.asarray(mesh.vertices, np.float64), np.asarray(mesh.faces, np.int64)
     normals = vertex_normals(vertices, faces)
     return vertices, faces, normals, np.tile(np.asarray(albedo, np.float32), (len(vertices), 1))

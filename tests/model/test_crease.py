@@ -1,0 +1,67 @@
+"""Crease splitting (hybridocc/model/crease.py): trimesh's groups, an order free of CPU ties."""
+import numpy as np
+import pytest
+import trimesh
+
+import hybridocc as ho
+from hybridocc.model import crease
+from hybridocc.model._crease_orders import LEGACY_ORDERS, TABLE_SHA256, table_digest
+
+
+def triangles(vertices, faces):
+    """The set of triangles as tuples of vertex coordinates, independent of any numbering."""
+    return sorted(tuple(map(tuple, np.asarray(vertices)[f])) for f in np.asarray(faces))
+
+
+@pytest.mark.parametrize("mesh", [trimesh.creation.box((1.0, 2.0, 3.0)),
+                                  trimesh.creation.cylinder(radius=0.3, height=1.0, sections=7),
+                                  trimesh.creation.icosphere(subdivisions=1),
+                                  trimesh.creation.annulus(0.2, 0.5, 0.3, sections=9)], ids=["box", "cyl7", "ico1", "annulus"])
+def test_same_groups_and_triangles_as_trimesh_smooth_shade(mesh):
+    theirs = trimesh.graph.smooth_shade(mesh, angle=np.radians(30), facet_minarea=None)
+    v, f = crease.crease_split(mesh, 30)
+    assert len(v) == len(theirs.vertices) and len(f) == len(mesh.faces)
+    assert triangles(v, f) == triangles(theirs.vertices, theirs.faces)
+    groups = crease.groups(mesh.vertices, mesh.faces, 30.0)
+    if groups is not None:
+        assert [sorted(g.tolist()) for g in groups] == [sorted(np.asarray(c).tolist())
+                                                       for c in theirs.metadata["original_components"]]
+
+
+def test_a_layout_outside_the_table_keeps_faces_ascending_in_each_group():
+    mesh = trimesh.creation.cylinder(radius=0.3, height=1.0, sections=7)
+    v, f = crease.crease_split(mesh, 30)
+    groups = crease.groups(mesh.vertices, mesh.faces, 30.0)
+    # each output face is the input face of the same rank in the concatenated ascending groups
+    order = np.concatenate(groups)
+    assert triangles(v, f[:len(groups[0])]) == triangles(mesh.vertices, mesh.faces[groups[0]])
+    for k in (0, len(order) // 2, len(order) - 1):
+        assert np.allclose(v[f[k]], mesh.vertices[mesh.faces[order[k]]])
+
+
+def test_the_built_in_box_uses_the_recorded_order():
+    mesh = trimesh.creation.box((0.25, 1.1, 0.5))
+    v, f = crease.crease_split(mesh, 30)
+    recorded = [np.asarray(g) for g in LEGACY_ORDERS[crease.layout_key(mesh.faces, np.repeat(np.arange(6), 2)[
+        np.argsort(np.concatenate(crease.groups(mesh.vertices, mesh.faces, 30.0)), kind="stable")])]]
+    order = np.concatenate(recorded)
+    assert not np.array_equal(order, np.sort(order)), "the box's recorded order is not the ascending one"
+    for k in range(len(order)):
+        assert np.array_equal(v[f[k]], np.asarray(mesh.vertices, np.float64)[mesh.faces[order[k]]])
+
+
+def test_the_table_is_intact():
+    assert table_digest(LEGACY_ORDERS) == TABLE_SHA256 and len(LEGACY_ORDERS) == 3
+
+
+@pytest.mark.parametrize("angle", [0, 180, -5, float("nan"), "30", True])
+def test_bad_crease_angles_are_refused(angle):
+    with pytest.raises(ho.ParameterError, match="crease angle"):
+        crease.crease_split(trimesh.creation.box(), angle)
+
+
+def test_faces_with_a_non_manifold_edge_are_not_joined_across_it():
+    # three triangles on one edge (0, 1): no pair is adjacent through it
+    v = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1]], float)
+    f = np.array([[0, 1, 2], [1, 0, 3], [0, 1, 4]])
+    assert crease.face_adjacency(f, len(v)).shape == (0, 2)
