@@ -13,12 +13,13 @@ parameter, the rule and the value given.  Each checker returns the value convert
 """
 import math
 import numbers
+import os
 
 import numpy as np
 
 from .errors import ParameterError
 
-__all__ = ["SEED_MAX", "MAX_IMAGE_SIDE", "check_vector", "check_image_size", "check_int", "check_real", "check_seed", "check_choice", "check_optional_int",
+__all__ = ["SEED_MAX", "MAX_IMAGE_SIDE", "check_vector", "check_path", "check_image_size", "check_int", "check_real", "check_seed", "check_choice", "check_optional_int",
            "check_optional_real"]
 
 #: largest seed: seeds are hashed as non-negative int64 words
@@ -90,6 +91,15 @@ def check_choice(name, value, choices):
     if not isinstance(value, str) or value not in choices:
         raise ParameterError(f"{name} must be one of {', '.join(map(repr, choices))}, got {value!r}")
     return value
+
+
+def check_path(name, value):
+    """``value`` as a str path (a str or os.PathLike, not empty), else ParameterError."""
+    if isinstance(value, (str, os.PathLike)):
+        path = os.fspath(value)
+        if isinstance(path, str) and path:
+            return path
+    raise ParameterError(f"{name} must be a file path (str or os.PathLike), got {type(value).__name__} {value!r}"[:200])
 
 
 def check_vector(name, value, n=3):

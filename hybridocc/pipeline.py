@@ -18,7 +18,7 @@ from dataclasses import asdict, dataclass, field, fields, replace
 
 import numpy as np
 
-from ._validate import (check_choice, check_image_size, check_int, check_optional_int, check_optional_real, check_real,
+from ._validate import (check_choice, check_path, check_image_size, check_int, check_optional_int, check_optional_real, check_real,
                         check_seed)
 from ._version import __version__
 from .errors import ParameterError, ResourceError
@@ -155,10 +155,11 @@ def resolve_scene(scene):
     elif str(scene) in BUILTIN_SCENES:
         info = {"source": f"builtin:{scene}"}
     else:
-        info = {"source": str(scene)}
+        info = {"source": check_path("scene (a Scene, a built-in name or a mesh file path)", scene)}
     resolved = get_scene(scene)
     if not info["source"].startswith(("array", "builtin:")):
         info["file_sha256"] = file_digest(info["source"])
+        info["absolute_path"] = os.path.abspath(info["source"])
     info.update(name=resolved.name, triangles=int(resolved.triangle_count), vertices=int(len(resolved.vertices)),
                 geometry_sha256=resolved.digest())
     return resolved, info
@@ -171,9 +172,12 @@ def resolve_probe(probe, layout="auto"):
         resolved, info = default_probe(), {"source": "builtin:default"}
     elif isinstance(probe, Probe):
         resolved, info = probe, {"source": "array"}
-    else:
+    elif isinstance(probe, (str, os.PathLike)):
         resolved = load_probe(probe, layout=layout)
-        info = {"source": str(probe), "file_sha256": file_digest(probe)}
+        info = {"source": os.fspath(probe), "file_sha256": file_digest(probe), "absolute_path": os.path.abspath(probe)}
+    else:
+        raise ParameterError(f"probe must be a hybridocc.Probe, an EXR file path or None, got {type(probe).__name__}"
+                             + (" (wrap an array in hybridocc.Probe(radiance, layout))" if isinstance(probe, np.ndarray) else ""))
     info.update(layout=resolved.layout, shape=list(resolved.radiance.shape),
                 radiance_sha256=buffer_digest(resolved.radiance))
     return resolved, info
@@ -252,6 +256,8 @@ def render(scene="default", probe=None, *, settings=None, camera=None, light_lis
     RenderResult
     """
     settings = apply_overrides(settings, RenderSettings, overrides)
+    if progress is not None and not callable(progress):
+        raise ParameterError(f"progress must be a callable(stage, done, total) or None, got {type(progress).__name__}")
     timings = {}
     lap = stopwatch(timings)
     scene, inputs, camera = resolve_view(scene, camera, settings)

@@ -13,10 +13,12 @@ DEFAULT_FPS = 24.0
 
 
 MAX_FPS = 1000.0
+#: slowest rate: 100 s per frame (a GIF frame lasts at most 655.35 s)
+MIN_FPS = 0.01
 
 
 def _check_fps(fps):
-    return check_real("fps", fps, 0.0, MAX_FPS, lo_open=True)
+    return check_real("fps", fps, MIN_FPS, MAX_FPS)
 
 
 def _check_index(k, what="frame index"):

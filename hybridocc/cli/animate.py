@@ -5,6 +5,7 @@ import time
 from ..animation import BUILTIN_ANIMATIONS, DEFAULT_FPS, get_animation, iter_render_animation
 from ..animation.model import _check_fps
 from ..formats.animation import ANIMATION_MANIFEST_NAME, PREVIEW_NAME, PREVIEWS, _check_out_dir, write_animation
+from ..io import check_output_dir
 from ._options import add_settings_options, settings_from_args
 from ._progress import progress_bar
 
@@ -39,7 +40,7 @@ def run(args):
     """
     settings = settings_from_args(args)
     fps = _check_fps(args.fps)
-    out_dir = _check_out_dir(args.out)
+    out_dir = check_output_dir(_check_out_dir(args.out))
     animation = get_animation(args.scene, fps=fps)
     frames = animation.frame_indices(args.frames)
     progress, close = progress_bar(args.quiet, frames=len(frames))

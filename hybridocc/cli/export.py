@@ -3,6 +3,7 @@ import os
 import sys
 
 from ..formats.oracle import ORACLE_NAME, export
+from ..io import check_output_dir
 from ._options import add_render_options, settings_from_args
 from ._progress import progress_bar
 
@@ -27,6 +28,7 @@ def add_parser(subparsers):
 def run(args):
     """Run ``hybridocc export``; returns 0.  Bad input raises HybridoccError (status 2 in ``main``)."""
     settings = settings_from_args(args)
+    check_output_dir(args.out)  # before the render, not after it
     progress, close = progress_bar(args.quiet)
     try:
         oracle = export(args.out, args.scene, args.probe, settings=settings, probe_layout=args.probe_layout,

@@ -3,6 +3,7 @@
 import sys
 
 from ..formats.render import write_render
+from ..io import check_output_dir
 from ..oracle.reproducibility import verify_manifest
 from ..pipeline import render
 from ._options import add_render_options, settings_from_args
@@ -39,6 +40,7 @@ def run(args):
     if args.verify is not None:
         return run_verify(args)
     settings = settings_from_args(args)
+    check_output_dir(args.out)  # before the render, not after it
     progress, close = progress_bar(args.quiet)
     try:
         result = render(args.scene, args.probe, settings=settings, probe_layout=args.probe_layout, progress=progress)

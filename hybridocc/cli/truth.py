@@ -2,6 +2,7 @@
 import sys
 
 from ..formats.truth import write_truth
+from ..io import check_output_dir
 from ..truth import LEVELS, TruthSettings, render_truth
 from ._options import add_probe_options, add_scene_argument, add_view_options
 from ._progress import progress_bar
@@ -49,6 +50,7 @@ def run(args):
     settings = TruthSettings(width=args.width, height=args.height, level=args.level, lights=args.lights,
                              samples=args.samples, repeats=args.repeats, tolerance=args.tolerance,
                              max_samples=args.max_samples, ray_offset=args.ray_offset, seed=args.seed)
+    check_output_dir(args.out)  # before the render, not after it
     progress, close = progress_bar(args.quiet, unit="px")
     try:
         result = render_truth(args.scene, args.probe, settings=settings, probe_layout=args.probe_layout,

@@ -1,6 +1,7 @@
 """The directory of an animation: ``frame_KKKK/`` render directories, ``preview.gif`` and
 ``animation.json`` (docs/animation.md)."""
 import os
+import re
 from dataclasses import asdict
 
 import numpy as np
@@ -132,7 +133,24 @@ def write_animation(results, out_dir, *, preview="gif", fps=None, exposure=None)
         if preview:
             _write_gif(staging.path(PREVIEW_NAME), previews, fps)
         write_json(staging.path(ANIMATION_MANIFEST_NAME), manifest)
+    _remove_old_frames(out_dir, used)
     return manifest
+
+
+_RENDER_FILES = {"buffers.exr", "final.png", "manifest.json"}
+
+
+def _remove_old_frames(out_dir, keep):
+    """Remove the frame folders of an earlier run that this run did not write: a folder is one
+    run's, whole.  Only folders named like frames that hold nothing but a render's files go."""
+    for name in os.listdir(out_dir):
+        path = os.path.join(out_dir, name)
+        if name in keep or not re.fullmatch(r"frame_[0-9]{4,}", name) or not os.path.isdir(path):
+            continue
+        if set(os.listdir(path)) <= _RENDER_FILES:
+            for file in os.listdir(path):
+                os.unlink(os.path.join(path, file))
+            os.rmdir(path)
 
 
 def _gif_delay_ms(fps):

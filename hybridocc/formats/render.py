@@ -1,9 +1,11 @@
 """The directory of a render: ``buffers.exr`` (every layer), ``final.png`` and ``manifest.json``
 (docs/output_format.md), written all or nothing."""
+import os
 from pathlib import Path
 
 from ..io import atomic_output_dir, read_exr, read_json, tonemap_srgb, write_exr, write_json, write_png
-from ..pipeline import LAYERS, OUTPUT_FORMAT_VERSION
+from ..errors import ParameterError
+from ..pipeline import LAYERS, OUTPUT_FORMAT_VERSION, RenderResult
 from .manifest import EXR_NAME, MANIFEST_NAME, PNG_NAME, build_manifest
 
 __all__ = ["write_render", "read_render", "render_manifest", "stage_render"]
@@ -19,6 +21,8 @@ def write_render(result, out_dir, *, png=True):
 
     Returns the manifest dict.  Nothing appears in ``out_dir`` unless every file was written.
     """
+    if not isinstance(result, RenderResult):
+        raise ParameterError(f"write_render needs a hybridocc.RenderResult, got {type(result).__name__}")
     with atomic_output_dir(out_dir) as staging:
         return stage_render(staging, result, png=png)
 
@@ -26,6 +30,10 @@ def write_render(result, out_dir, *, png=True):
 def stage_render(staging, result, *, png=True):
     """Write a render's three files into an :class:`~hybridocc.io.OutputStaging`; returns the manifest."""
     manifest = render_manifest(result)
+    manifest["inputs"] = {key: dict(value) if isinstance(value, dict) else value for key, value in manifest["inputs"].items()}
+    for info in manifest["inputs"].values():  # where verify finds the input files again
+        if isinstance(info, dict) and "absolute_path" in info:
+            info["relative_to_manifest"] = os.path.relpath(info["absolute_path"], os.path.abspath(staging.out_dir))
     write_exr(staging.path(EXR_NAME), {name: result.buffers[name] for name in LAYERS},
               metadata={"hybridocc.output_format_version": str(OUTPUT_FORMAT_VERSION)})
     if png:

@@ -14,10 +14,85 @@ import secrets
 from ..errors import InputFileError, ParameterError
 
 
+#: a temporary of :func:`_temp_name`: ``.<name>.tmp-<pid>-<12 hex digits>``
+_TEMP = re.compile(r"\.(?P<name>.+)\.tmp-(?P<pid>[0-9]+)-[0-9a-f]{12}")
+
+
 def _temp_name(final_path):
-    """Temporary sibling ``.<name>.tmp-<pid>-<random>`` of ``final_path`` (same directory)."""
+    """Temporary sibling ``.<name>.tmp-<pid>-<random>`` of ``final_path`` (same directory).
+
+    A ``final_path`` that is itself such a temporary (a writer handed a staged path) keeps its
+    final ``<name>``: names are never doubled.
+    """
     directory, base = os.path.split(os.path.abspath(final_path))
+    match = _TEMP.fullmatch(base)
+    if match:
+        base = match["name"]
     return os.path.join(directory, f".{base}.tmp-{os.getpid()}-{secrets.token_hex(6)}")
+
+
+def _pid_alive(pid):
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OverflowError, OSError):
+        return True  # exists (another user's) or cannot tell: keep its files
+    return True
+
+
+def remove_stale_temporaries(directory):
+    """Remove the temporaries (``.<name>.tmp-<pid>-<hex>``) that writers left in ``directory``
+    when they died (their process no longer exists on this machine); returns their names.
+
+    Called before every write into a directory, so a killed writer's partial file does not stay
+    forever.  Temporaries of live processes -- including other writers running now -- are kept.
+    """
+    removed = []
+    try:
+        names = os.listdir(directory)
+    except OSError:
+        return removed
+    for name in names:
+        match = _TEMP.fullmatch(name)
+        if match and not _pid_alive(int(match["pid"])):
+            try:
+                os.unlink(os.path.join(directory, name))
+                removed.append(name)
+            except OSError:
+                pass
+    return removed
+
+
+def check_output_dir(out_dir):
+    """Refuse, before any work, an output folder that cannot be written.
+
+    ``out_dir`` must be a directory or not exist yet; its nearest existing ancestor must be a
+    directory in which a file can be created (a probe file is created and removed, so a
+    read-only or immutable folder, a read-only file system and a full one are caught here).
+    Returns ``out_dir`` as a str.
+    """
+    out_dir = os.fspath(out_dir)
+    if os.path.exists(out_dir) and not os.path.isdir(out_dir):
+        raise InputFileError(f"{out_dir}: output directory path exists and is not a directory")
+    probe_dir = os.path.abspath(out_dir)
+    while not os.path.exists(probe_dir):
+        probe_dir = os.path.dirname(probe_dir)
+    if not os.path.isdir(probe_dir):
+        raise InputFileError(f"{out_dir}: cannot create the output directory, {probe_dir} is not a directory")
+    probe = os.path.join(probe_dir, f".hybridocc-write-check.tmp-{os.getpid()}-{secrets.token_hex(6)}")
+    try:
+        with open(probe, "xb") as handle:
+            handle.write(b"\0" * 4096)
+            handle.flush()
+            os.fsync(handle.fileno())
+    except OSError as exc:
+        raise InputFileError(f"{out_dir}: cannot write into {probe_dir} ({exc.strerror or exc})") from None
+    finally:
+        _remove_quietly(probe)
+    return out_dir
 
 
 def _remove_quietly(path):
@@ -67,6 +142,7 @@ def atomic_path(path):
     """
     path = os.fspath(path)
     check_destination(path)
+    remove_stale_temporaries(os.path.dirname(os.path.abspath(path)))
     tmp = _temp_name(path)
     try:
         yield tmp
@@ -146,6 +222,7 @@ def _make_out_dir(out_dir):
         os.makedirs(out_dir, exist_ok=True)
     except OSError as exc:
         raise InputFileError(f"{out_dir}: cannot create output directory ({exc})") from exc
+    remove_stale_temporaries(out_dir)
     return out_dir
 
 

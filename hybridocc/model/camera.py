@@ -179,8 +179,17 @@ def frame_bounds(bounds, width=640, height=480, *, fov_y=40.0, azimuth=30.0, ele
     bounds : (2, 3) array_like
         Minimum and maximum corner of the scene box.
     """
-    bounds = np.asarray(bounds, np.float64)
+    try:
+        bounds = np.asarray(bounds, np.float64)
+    except (TypeError, ValueError):
+        raise ParameterError(f"bounds must be a (2, 3) array of numbers, got {type(bounds).__name__}") from None
+    if bounds.shape != (2, 3) or not np.isfinite(bounds).all() or (bounds[0] > bounds[1]).any():
+        raise ParameterError(f"bounds must be a finite (2, 3) array with min <= max, got shape {bounds.shape}")
+    width, height = check_image_size(width, height)
     centre = bounds.mean(axis=0)
+    if not np.isfinite(bounds[1] - bounds[0]).all() or np.abs(bounds).max() > 1e15:
+        raise ParameterError(f"bounds reach {np.abs(bounds).max():.3g}: too large to frame automatically "
+                             "(at most 1e15); rescale the scene or give a camera")
     az, el = float(smath.radians(azimuth)), float(smath.radians(elevation))
     sin, cos = smath.sin, smath.cos
     back = np.array([sin(az) * cos(el), sin(el), cos(az) * cos(el)], np.float64)  # target -> eye

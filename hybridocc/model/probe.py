@@ -35,6 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import _setup_math as smath
+from .._validate import check_path
 from ..errors import InputFileError, ParameterError, ProbeError
 from ..io import read_exr_channels, write_exr_channels
 from . import _probe_kernels as _k
@@ -479,7 +480,7 @@ def load_probe(path, *, layout="auto"):
     """
     if layout not in ("auto",) + LAYOUTS:
         raise ParameterError(f"layout must be 'auto', 'latlong' or 'angular', got {layout!r}")
-    path = os.fspath(path)
+    path = check_path("probe path", path)
     if not os.path.isfile(path):
         raise InputFileError(f"probe file not found: {path!r}")
     rgb = _read_exr_rgb(path)

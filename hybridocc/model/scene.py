@@ -24,11 +24,14 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
+from .._validate import check_path
 from ..colour import srgb_to_linear
 from ..errors import InputFileError, SceneError
 from .crease import crease_split
 
 DEFAULT_ALBEDO = 0.8
+#: largest accepted |vertex coordinate|: its square, 1e36, still fits float32 (max 3.4e38)
+MAX_COORDINATE = 1e18
 
 
 @dataclass(frozen=True, eq=False)
@@ -42,8 +45,8 @@ class Scene:
     name: str = "scene"
 
     def __post_init__(self):
-        v = np.ascontiguousarray(self.vertices, np.float32)
-        f = np.ascontiguousarray(self.faces, np.int32) if np.size(self.faces) else np.zeros((0, 3), np.int32)
+        v = _numeric(self.vertices, np.float32, "vertices", self.name)
+        f = _numeric(self.faces, np.int32, "faces", self.name) if np.size(self.faces) else np.zeros((0, 3), np.int32)
         if v.ndim != 2 or v.shape[1] != 3 or len(v) == 0:
             raise SceneError(f"scene {self.name!r}: vertices must be a non-empty (V, 3) array, got shape {np.shape(self.vertices)}")
         if f.ndim != 2 or f.shape[1] != 3 or len(f) == 0:
@@ -51,6 +54,10 @@ class Scene:
         bad = ~np.isfinite(v).all(axis=1)
         if bad.any():
             raise SceneError(f"scene {self.name!r}: {int(bad.sum())} vertices are NaN or Inf (first: vertex {int(np.argmax(bad))})")
+        too_large = float(np.abs(v).max())
+        if too_large > MAX_COORDINATE:
+            raise SceneError(f"scene {self.name!r}: vertex coordinates reach {too_large:.3g}, beyond the "
+                             f"supported magnitude {MAX_COORDINATE:.0e} (squares would overflow float32); rescale it")
         if f.min() < 0 or f.max() >= len(v):
             raise SceneError(f"scene {self.name!r}: face indices must lie in [0, {len(v) - 1}], found [{f.min()}, {f.max()}]")
         n = _as_vertex_array(self.normals, len(v), "normals", self.name)
@@ -61,6 +68,10 @@ class Scene:
             raise SceneError(f"scene {self.name!r}: albedo must lie in [0, 1]")
         if not (triangle_areas(v, f) > 0).any():
             raise SceneError(f"scene {self.name!r}: all {len(f)} triangles are degenerate (zero area)")
+        zero = ((n[:, 0] * n[:, 0] + n[:, 1] * n[:, 1]) + n[:, 2] * n[:, 2]) < 1e-12
+        if zero.any():
+            raise SceneError(f"scene {self.name!r}: {int(zero.sum())} vertex normals are zero (first: vertex "
+                             f"{int(np.argmax(zero))}); normals must be unit vectors")
         for field, value in (("vertices", v), ("faces", f), ("normals", n), ("albedo", a)):
             value.setflags(write=False)
             object.__setattr__(self, field, value)
@@ -88,8 +99,26 @@ class Scene:
         return Scene(vertices, self.faces, normals, self.albedo, self.name)
 
 
+def _numeric(values, dtype, what, name):
+    """``values`` as a contiguous array of ``dtype``; anything that is not numbers is a SceneError."""
+    if isinstance(values, (str, bytes)):
+        raise SceneError(f"scene {name!r}: {what} must be an array of numbers, got {type(values).__name__}")
+    try:
+        if np.dtype(dtype).kind == "i":
+            array = np.asarray(values)
+            if array.dtype.kind not in "iu" and not (array.dtype.kind == "f" and np.all(array == np.round(array))):
+                raise SceneError(f"scene {name!r}: {what} must be integer vertex indices, got dtype {array.dtype}")
+            if array.size and (array.min() < np.iinfo(np.int32).min or array.max() > np.iinfo(np.int32).max):
+                raise SceneError(f"scene {name!r}: {what} hold indices beyond int32")
+        return np.ascontiguousarray(values, dtype)
+    except (TypeError, ValueError, OverflowError) as exc:
+        if isinstance(exc, SceneError):
+            raise
+        raise SceneError(f"scene {name!r}: {what} must be an array of numbers ({exc})") from None
+
+
 def _as_vertex_array(values, count, what, name):
-    arr = np.ascontiguousarray(values, np.float32)
+    arr = _numeric(values, np.float32, what, name)
     if arr.shape != (count, 3):
         raise SceneError(f"scene {name!r}: {what} must have shape ({count}, 3), got {arr.shape}")
     return arr
@@ -139,7 +168,7 @@ def load_scene(path):
     SceneError
         It holds no triangles, non-finite vertices, or only degenerate triangles.
     """
-    path = Path(path)
+    path = Path(check_path("scene path", path))
     if not path.is_file():
         raise InputFileError(f"scene file not found: {path}")
     try:

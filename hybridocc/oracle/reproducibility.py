@@ -16,14 +16,17 @@ The guarantee and what can break it: docs/reproducibility.md.
 """
 import hashlib
 import json
+import os
+import re
 from dataclasses import dataclass, fields
 from pathlib import Path
 
 import numpy as np
 
 from ..animation.render import frame_from_inputs
+from .._validate import check_path
 from ..errors import InputFileError
-from ..io import buffer_digest, read_json, tonemap_srgb
+from ..io import buffer_digest, file_digest, read_json, tonemap_srgb
 from ..model.camera import Camera
 from ..pipeline import LAYERS, OUTPUT_FORMAT_VERSION, RenderSettings, render
 from ..stages.shading import noise_shifts, noise_texture
@@ -102,48 +105,118 @@ class VerifyReport:
         return "\n".join(lines)
 
 
+_SHA256 = re.compile(r"[0-9a-f]{64}")
+
+
+def _entry(manifest, path, *keys, kind=dict):
+    """``manifest[keys[0]][keys[1]]...``, of type ``kind``, else InputFileError naming the key."""
+    value = manifest
+    for depth, key in enumerate(keys):
+        if not isinstance(value, dict) or key not in value:
+            raise InputFileError(f"{path}: malformed manifest, no {'.'.join(keys[:depth + 1])!r}")
+        value = value[key]
+    if not isinstance(value, kind):
+        raise InputFileError(f"{path}: malformed manifest, {'.'.join(keys)!r} must be a "
+                             f"{getattr(kind, '__name__', 'value')}, got {type(value).__name__}")
+    return value
+
+
+def _input_file(manifest_path, what, info):
+    """The file an input was read from: its recorded path, relative to the manifest's folder
+    (else the recorded absolute path), checked against the recorded SHA-256."""
+    source = info["source"]
+    folder = os.path.dirname(os.path.abspath(manifest_path))
+    candidates = [os.path.join(folder, info["relative_to_manifest"])] if isinstance(info.get("relative_to_manifest"), str) else []
+    if isinstance(info.get("absolute_path"), str):
+        candidates.append(info["absolute_path"])
+    candidates += [source, os.path.join(folder, source)]
+    found = next((c for c in candidates if os.path.isfile(c)), None)
+    if found is None:
+        raise InputFileError(f"{manifest_path}: the {what} file {source!r} is missing (looked for "
+                             f"{' and '.join(repr(c) for c in dict.fromkeys(candidates))})")
+    recorded = info.get("file_sha256")
+    if not isinstance(recorded, str) or not _SHA256.fullmatch(recorded):
+        raise InputFileError(f"{manifest_path}: malformed manifest, inputs.{what}.file_sha256 must be a SHA-256")
+    if file_digest(found) != recorded:
+        raise InputFileError(f"{manifest_path}: the {what} file {found!r} changed since the manifest was written "
+                             f"(its SHA-256 is not the recorded {recorded[:16]}...)")
+    return found
+
+
 def verify_manifest(path, *, progress=None):
     """Re-render the configuration recorded in ``manifest.json`` and compare every buffer's bits.
 
-    The scene and probe are taken from their recorded sources (built-in names or file paths,
-    relative paths resolved against the current directory); the camera and settings are the
-    recorded ones.  A render made from in-memory arrays or an explicit light list cannot be
-    re-rendered and raises :class:`~hybridocc.errors.InputFileError`.
+    The scene and probe are taken from their recorded sources: built-in names, or files found,
+    in this order, at ``relative_to_manifest`` (resolved against the manifest's folder, so a
+    folder moved together with its inputs still verifies), at ``absolute_path``, at ``source``
+    (relative to the current directory) or at ``source`` relative to the manifest's folder;
+    the file's SHA-256 must equal the recorded one.  The camera and
+    settings are the recorded ones.  Every layer a render writes (:data:`LAYERS`) must have a
+    recorded SHA-256.
 
     Returns
     -------
     VerifyReport
+
+    Raises
+    ------
+    InputFileError
+        A manifest that is not a render manifest or lacks an entry, a layer without a digest,
+        an input file that is missing or changed, or a render made from in-memory arrays or an
+        explicit light list (which cannot be re-rendered).
     """
-    manifest_path = Path(path)
+    manifest_path = Path(check_path("manifest", path))
     manifest = read_json(manifest_path)
     if not isinstance(manifest, dict) or manifest.get("format") != "hybridocc-render":
         raise InputFileError(f"{manifest_path}: not a hybridocc render manifest")
-    inputs = manifest["inputs"]
-    scene_source = inputs["scene"]["source"]
-    probe_source = inputs.get("probe", {}).get("source")
-    if scene_source == "array" and "animation" in inputs:  # a frame of `hybridocc animate`
-
-        scene = frame_from_inputs(inputs)
-    else:
-        scene = scene_source.removeprefix("builtin:")
+    inputs = _entry(manifest, manifest_path, "inputs")
+    scene_info = _entry(manifest, manifest_path, "inputs", "scene")
+    scene_source = _entry(manifest, manifest_path, "inputs", "scene", "source", kind=str)
+    probe_info = _entry(manifest, manifest_path, "inputs", "probe")
+    probe_source = _entry(manifest, manifest_path, "inputs", "probe", "source", kind=str)
+    settings_entry = _entry(manifest, manifest_path, "settings")
+    camera_entry = _entry(manifest, manifest_path, "camera")
+    buffers = _entry(manifest, manifest_path, "buffers")
+    missing = [name for name in LAYERS if not isinstance(buffers.get(name), dict)
+               or not isinstance(buffers[name].get("sha256"), str) or not _SHA256.fullmatch(buffers[name]["sha256"])]
+    if missing:
+        raise InputFileError(f"{manifest_path}: malformed manifest, no SHA-256 recorded for layer(s) "
+                             f"{', '.join(missing)} (a render records all {len(LAYERS)})")
     for what, source in (("scene", "" if "animation" in inputs else scene_source), ("probe", probe_source)):
         if source in ("array", "explicit light list"):
             raise InputFileError(f"{manifest_path}: the {what} was given in memory ({source}); it cannot be re-rendered")
+    if scene_source == "array" and "animation" in inputs:  # a frame of `hybridocc animate`
+        scene = frame_from_inputs(inputs)
+    elif scene_source.startswith("builtin:"):
+        scene = scene_source.removeprefix("builtin:")
+    else:
+        scene = _input_file(manifest_path, "scene", scene_info)
+    if probe_source == "builtin:default":
+        probe = None
+    elif probe_source.startswith("builtin:"):
+        raise InputFileError(f"{manifest_path}: unknown built-in probe {probe_source!r}")
+    else:
+        probe = _input_file(manifest_path, "probe", probe_info)
     notes = []
     if manifest.get("output_format_version") != OUTPUT_FORMAT_VERSION:
         notes.append(f"manifest has output format {manifest.get('output_format_version')}, "
                      f"this hybridocc writes {OUTPUT_FORMAT_VERSION}: differences are expected (CHANGELOG.md)")
-    probe = None if probe_source == "builtin:default" else probe_source
-    result = render(scene, probe, settings=settings_from_manifest(manifest["settings"]),
-                    camera=camera_from_manifest(manifest["camera"]), probe_layout=inputs["probe"].get("layout", "auto"),
+    try:
+        camera = camera_from_manifest(camera_entry)
+    except (KeyError, TypeError) as exc:
+        raise InputFileError(f"{manifest_path}: malformed manifest, camera entry incomplete ({exc})") from None
+    try:
+        settings = settings_from_manifest(settings_entry)
+    except TypeError as exc:
+        raise InputFileError(f"{manifest_path}: malformed manifest, settings ({exc})") from None
+    result = render(scene, probe, settings=settings, camera=camera, probe_layout=probe_info.get("layout", "auto"),
                     progress=progress)
     for what in ("scene", "probe"):
-        for key in ("file_sha256", "geometry_sha256", "radiance_sha256"):
+        for key in ("geometry_sha256", "radiance_sha256"):
             old, new = inputs[what].get(key), result.inputs[what].get(key)
             if old is not None and old != new:
                 notes.append(f"the {what}'s {key.replace('_sha256', '')} differs from the one recorded")
-    rows = tuple((name, manifest["buffers"][name]["sha256"], buffer_digest(result.buffers[name]))
-                 for name in LAYERS if name in manifest["buffers"])
+    rows = tuple((name, buffers[name]["sha256"], buffer_digest(result.buffers[name])) for name in LAYERS)
     return VerifyReport(rows, tuple(notes))
 
 
