@@ -11,6 +11,7 @@ denormals and NaN payloads included).  int32 layers (e.g. ``triangle_id`` with b
 are stored as the same 32 bits read as uint32, so -1 is 0xFFFFFFFF in the file.  Every
 missing, unwritable, corrupt or truncated file raises InputFileError naming the path.
 """
+import contextlib
 import json
 import os
 import re
@@ -199,18 +200,65 @@ def _open_exr(path, *, header_only):
         raise InputFileError(f"{path}: not an OpenEXR file")
     OpenEXR = _openexr()
     try:
-        exr = OpenEXR.File(os.fsdecode(path), separate_channels=True, header_only=header_only)
-        if len(exr.parts) != 1:
-            raise InputFileError(f"{path}: multi-part EXR files are not supported")
-        header = exr.header()
-        # On a truncated or corrupt file the constructor only prints a warning; the error
-        # surfaces here.
-        channels = None if header_only else exr.channels()
+        with _quiet_stderr():  # the C library prints its own complaints; ours is the one line
+            exr = OpenEXR.File(os.fsdecode(path), separate_channels=True, header_only=True)
+            if len(exr.parts) == 0:
+                raise InputFileError(f"{path}: corrupt or truncated OpenEXR file (no readable part)")
+            if len(exr.parts) != 1:
+                raise InputFileError(f"{path}: multi-part EXR files are not supported")
+            header = exr.header()
+            _check_data_window(path, header)
+            channels = None
+            if not header_only:
+                exr = OpenEXR.File(os.fsdecode(path), separate_channels=True, header_only=False)
+                if len(exr.parts) != 1:
+                    raise InputFileError(f"{path}: corrupt or truncated OpenEXR file (no readable part)")
+                header = exr.header()
+                # On a truncated or corrupt file the constructor only prints a warning; the
+                # error surfaces here.
+                channels = exr.channels()
     except InputFileError:
         raise
     except Exception as exc:
         raise InputFileError(f"{path}: corrupt or truncated OpenEXR file ({exc})") from exc
     return OpenEXR, header, channels
+
+
+#: largest EXR side read: twice the largest image or probe side (probes are 2:1)
+MAX_EXR_SIDE = 32768
+#: largest pixel count read (a 16384 x 8192 probe)
+MAX_EXR_PIXELS = 16384 * 8192
+
+
+def _check_data_window(path, header):
+    """Refuse a data window no hybridocc file can have before anything is allocated for it."""
+    try:
+        (x0, y0), (x1, y1) = (tuple(int(v) for v in corner) for corner in header["dataWindow"])
+    except (KeyError, TypeError, ValueError):
+        raise InputFileError(f"{path}: corrupt OpenEXR header (no valid dataWindow)") from None
+    width, height = x1 - x0 + 1, y1 - y0 + 1
+    if not (1 <= width <= MAX_EXR_SIDE and 1 <= height <= MAX_EXR_SIDE) or width * height > MAX_EXR_PIXELS:
+        raise InputFileError(f"{path}: OpenEXR data window {width} x {height} is corrupt or larger than "
+                             f"{MAX_EXR_SIDE} per side / {MAX_EXR_PIXELS} pixels")
+
+
+@contextlib.contextmanager
+def _quiet_stderr():
+    """Silence file descriptor 2 (C libraries' messages) for the block, where it can be done."""
+    try:
+        saved = os.dup(2)
+    except OSError:
+        yield
+        return
+    try:
+        with open(os.devnull, "wb") as null:
+            os.dup2(null.fileno(), 2)
+            try:
+                yield
+            finally:
+                os.dup2(saved, 2)
+    finally:
+        os.close(saved)
 
 
 def read_exr_metadata(path):

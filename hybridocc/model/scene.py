@@ -28,6 +28,7 @@ from .._validate import check_path
 from ..colour import srgb_to_linear
 from ..errors import InputFileError, SceneError
 from .crease import crease_split
+from .scene_files import check_scene_file
 
 DEFAULT_ALBEDO = 0.8
 #: largest accepted |vertex coordinate|: its square, 1e36, still fits float32 (max 3.4e38)
@@ -171,6 +172,7 @@ def load_scene(path):
     path = Path(check_path("scene path", path))
     if not path.is_file():
         raise InputFileError(f"scene file not found: {path}")
+    check_scene_file(path)
     try:
         loaded = trimesh.load(str(path), force="scene", process=False)
         meshes = [g for g in loaded.dump() if isinstance(g, trimesh.Trimesh) and len(g.faces)]
