@@ -188,6 +188,10 @@ def _flatten_mesh(mesh, path):
     faces = np.asarray(mesh.faces, np.int64)
     if not np.isfinite(vertices).all():
         raise SceneError(f"scene file {path}: NaN or Inf vertex coordinates")
+    if faces.ndim != 2 or faces.shape[1] != 3 or faces.min() < 0 or faces.max() >= len(vertices):
+        raise SceneError(f"scene file {path}: face indices must lie in [0, {len(vertices) - 1}], found "
+                         f"[{faces.min()}, {faces.max()}]" if faces.ndim == 2 and faces.size else
+                         f"scene file {path}: faces of shape {faces.shape} are not triangles")
     if "vertex_normals" in mesh._cache and len(mesh.vertex_normals) == len(vertices):
         normals = normalize_or_up(mesh.vertex_normals)  # the file's own normals
     else:
