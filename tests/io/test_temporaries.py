@@ -1,0 +1,55 @@
+"""Temporaries: a dead writer's partial file is removed on the next write, names never double."""
+import os
+import subprocess
+import sys
+
+import numpy as np
+
+from hybridocc.io import atomic_output_dir, remove_stale_temporaries, write_exr
+from hybridocc.io.atomic import _TEMP
+
+
+def dead_pid():
+    """The id of a process that has exited (reaped), so it no longer exists."""
+    child = subprocess.Popen([sys.executable, "-c", "pass"])
+    child.wait()
+    return child.pid
+
+
+def test_a_dead_writers_temporary_goes_a_live_ones_stays(tmp_path):
+    dead = tmp_path / f".buffers.exr.tmp-{dead_pid()}-0123456789ab"
+    live = tmp_path / f".buffers.exr.tmp-{os.getpid()}-0123456789ab"
+    other = tmp_path / ".buffers.exr.tmp-notapid-0123456789ab"
+    for p in (dead, live, other):
+        p.write_bytes(b"partial")
+    with atomic_output_dir(tmp_path) as staging:
+        write_exr(staging.path("buffers.exr"), {"a": np.zeros((2, 2), np.float32)})
+    assert not dead.exists() and live.exists() and other.exists()
+    assert (tmp_path / "buffers.exr").is_file()
+
+
+def test_a_writer_killed_mid_write_leaves_a_temporary_that_the_next_write_removes(tmp_path):
+    script = ("import os, numpy as np; from hybridocc.io import atomic_output_dir, write_exr\n"
+              "with atomic_output_dir(%r) as s:\n"
+              "    write_exr(s.path('buffers.exr'), {'a': np.zeros((4, 4), np.float32)})\n"
+              "    open(s.path('final.png'), 'wb').write(b'x' * 100000)\n"
+              "    os.kill(os.getpid(), 9)\n") % str(tmp_path)
+    subprocess.run([sys.executable, "-c", script])
+    left = [n for n in os.listdir(tmp_path) if _TEMP.fullmatch(n)]
+    assert len(left) == 2, os.listdir(tmp_path)
+    assert sorted(remove_stale_temporaries(tmp_path)) == sorted(left)
+    assert os.listdir(tmp_path) == []
+
+
+def test_temporary_names_are_not_doubled(tmp_path, monkeypatch):
+    seen = []
+    real_replace = os.replace
+
+    def spy(src, dst):
+        seen.append(os.path.basename(src))
+        return real_replace(src, dst)
+
+    monkeypatch.setattr(os, "replace", spy)
+    with atomic_output_dir(tmp_path) as staging:
+        write_exr(staging.path("buffers.exr"), {"a": np.zeros((2, 2), np.float32)})
+    assert seen and all(name.count(".tmp-") == 1 and name.startswith(".buffers.exr.tmp-") for name in seen), seen
