@@ -55,6 +55,7 @@ import numpy as np
 from ..errors import InputFileError, NonFiniteError, ParameterError
 from ..formats.store import parse_entry_reference
 from ..io import auto_exposure, encode_srgb8, read_exr, read_json, tonemap_srgb
+from ._window_match import window_matches
 
 __all__ = ["Tolerance", "DEFAULT_TOLERANCES", "default_tolerance", "Comparison", "NonFiniteError", "compare",
            "ulp_distance", "diff_image", "preview_image", "load_layers"]
@@ -425,19 +426,6 @@ def _nonfinite_report(b3):
     return {"nan": int(nan.sum()), "inf": int(inf.sum()), "pixels": int(pixel.sum()), "positions": positions}, pixel
 
 
-def _window_pairs(shape, d):
-    """For each offset (dy, dx) with |dy|, |dx| <= d: (dst slices, src slices) with src = dst + offset."""
-    h, w = shape
-    for dy in range(-d, d + 1):
-        for dx in range(-d, d + 1):
-            rows = slice(max(0, -dy), min(h, h - dy))
-            cols = slice(max(0, -dx), min(w, w - dx))
-            shifted_rows = slice(rows.start + dy, rows.stop + dy)
-            shifted_cols = slice(cols.start + dx, cols.stop + dx)
-            if rows.start < rows.stop and cols.start < cols.stop:
-                yield (rows, cols), (shifted_rows, shifted_cols)
-
-
 def compare(image_true, image_test, *, layer=None, tolerance=None, max_abs=None, max_rel=None, max_ulp=None,
             position_tolerance=None, max_failing_fraction=None, data_range=None, ssao_samples=None,
             nonfinite="error"):
@@ -511,17 +499,16 @@ def compare(image_true, image_test, *, layer=None, tolerance=None, max_abs=None,
     forward = pixel_ok.copy()  # reference pixel p matched by a candidate pixel near p
     backward = pixel_ok.copy()  # candidate pixel p matched by a reference pixel near p
     d = tol.position_tolerance
+    if d > max(shape[0], shape[1]) - 1 and d > 0:
+        raise ParameterError(f"position_tolerance {d} reaches beyond the {shape[0]} x {shape[1]} image "
+                             f"(at most {max(shape[0], shape[1]) - 1})")
     if d > 0:
-        ka, kb = keys if keys is not None else (None, None)
-        for (rows, cols), (srows, scols) in _window_pairs(shape[:2], d):
-            if rows == srows and cols == scols:
-                continue
-            forward[rows, cols] |= element_ok(fa[rows, cols], fb[srows, scols], threshold[rows, cols],
-                                              None if ka is None else ka[rows, cols],
-                                              None if kb is None else kb[srows, scols])
-            backward[rows, cols] |= element_ok(fa[srows, scols], fb[rows, cols], threshold[srows, scols],
-                                               None if ka is None else ka[srows, scols],
-                                               None if kb is None else kb[rows, cols])
+        def rows_ok(ref, cand, thr, key_ref=None, key_cand=None):  # (N, C) rows -> (N,)
+            expand = (lambda x: None if x is None else x[:, None, :])
+            return element_ok(ref[:, None, :], cand[:, None, :], thr[:, None, :], expand(key_ref),
+                              expand(key_cand))[:, 0]
+
+        forward, backward = window_matches(pixel_ok, fa, fb, threshold, keys, d, rows_ok, prune=not use_ulp)
     failing_mask = ~(forward & backward)
     over_mask = ~pixel_ok
     pixels = shape[0] * shape[1]
