@@ -7,7 +7,7 @@ from ..errors import ParameterError
 from ..model.lights import Lights
 from ..stages.shading import face_camera, reconstruct_positions
 from . import _kernels as _k
-from .raycast import RayCaster, surface_points
+from .raycast import RayCaster, below_surface, surface_points
 
 DEFAULT_RAY_BATCH = 1 << 20
 
@@ -78,7 +78,8 @@ def shade_lights_exact(scene, gbuffer, camera, lights, *, ray_offset=None, ray_b
         _k.ray_offsets(points.normal[sl], directions, offsets)
         count = int(offsets[-1])
         _k.emit_light_rays(points.origin[sl], points.normal[sl], directions, offsets, out_o, out_d)
-        occluded = caster.occluded(out_o[:count], out_d[:count])
+        occluded = caster.occluded(out_o[:count], out_d[:count]) | below_surface(points, sl.start, offsets,
+                                                                                  out_d[:count])
         _k.accumulate_lights(points.normal[sl], directions, irradiance, weight, occluded, offsets, acc_rgb[sl],
                            acc_weight[sl], acc_visible[sl], acc_unsh[sl])
         rays += count

@@ -9,7 +9,7 @@ from ..model.lights import fibonacci_directions, texel_owners
 from ..model.probe import Probe, texel_solid_angles
 from . import _kernels as _k
 from .lights_level import DEFAULT_RAY_BATCH, _check_batch, _finish
-from .raycast import RayCaster, surface_points
+from .raycast import RayCaster, below_surface, surface_points
 
 #: Fibonacci cells that order the probe's texels into compact strata (level "probe")
 STRATA_CELLS = 1024
@@ -92,7 +92,8 @@ def _probe_pass(caster, points, table, *, samples, repeat, seed, ray_batch, prog
         count = int(offsets[m])
         _k.compact_probe_rays(points.origin[sl], samples, cand_d, cand_k, cand_c, offsets[:m + 1], out_o, out_d, out_k,
                             out_c)
-        occluded = caster.occluded(out_o[:count], out_d[:count])
+        occluded = caster.occluded(out_o[:count], out_d[:count]) | below_surface(points, sl.start, offsets[:m + 1],
+                                                                                  out_d[:count])
         _k.accumulate_probe(offsets[:m + 1], out_k[:count], out_c[:count], occluded, table.colour, acc_rgb[sl],
                           acc_cos[sl], acc_visible[sl], acc_unsh[sl])
         rays += count

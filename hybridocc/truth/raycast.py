@@ -82,6 +82,7 @@ class SurfacePoints:
     normal : (P, 3) float32 shading normal turned towards the camera (as the global pass)
     albedo : (P, 3) float32
     ray_offset : float, the epsilon used
+    geometric : (P, 3) float64 unit geometric normal of the covering triangle, camera side (or None)
     """
 
     index: np.ndarray
@@ -90,6 +91,22 @@ class SurfacePoints:
     normal: np.ndarray
     albedo: np.ndarray
     ray_offset: float
+    geometric: np.ndarray = None
+
+
+def below_surface(points, first, offsets, directions):
+    """(R,) bool: whether each emitted ray leaves below its own triangle's plane (``g.w <= 0``).
+
+    Pixel p of the batch (``offsets``, (m + 1,) int64, whose first pixel is ``first``) owns rays
+    ``offsets[p] .. offsets[p + 1]``; such a direction is blocked by the surface itself
+    (docs/truth.md), however the offset origin lets the ray pass over a nearby edge.
+    """
+    if points.geometric is None or len(directions) == 0:
+        return np.zeros(len(directions), bool)
+    owner = first + np.repeat(np.arange(len(offsets) - 1), np.diff(offsets))
+    g = points.geometric[owner]
+    d = directions.astype(np.float64)
+    return ((g[:, 0] * d[:, 0] + g[:, 1] * d[:, 1]) + g[:, 2] * d[:, 2]) <= 0.0
 
 
 def default_ray_offset(scene):
@@ -138,4 +155,5 @@ def surface_points(scene, gbuffer, camera, *, ray_offset=None):
     g[flip] = -g[flip]
     origin = position + float(ray_offset) * g
     albedo = np.ascontiguousarray(gbuffer.albedo.reshape(-1, 3)[index])
-    return SurfacePoints(index, position, np.ascontiguousarray(origin), normal, albedo, float(ray_offset))
+    return SurfacePoints(index, position, np.ascontiguousarray(origin), normal, albedo, float(ray_offset),
+                         np.ascontiguousarray(g))
