@@ -177,7 +177,9 @@ def reference(config=None, *, cache_dir, update=False, artifacts_dir=None, **kwa
     cache_dir : str or os.PathLike, keyword-only
         Root of the cache; created if missing.
     update : bool
-        Render and export again even if cached.
+        Render and export again even if cached.  A cached export whose ``oracle.json`` is
+        missing, foreign or of another key, or one of whose arrays (.npy or .bin) does not
+        match its recorded SHA-256, is rendered and exported again.
     artifacts_dir : str or os.PathLike, optional
         Where :meth:`Reference.assert_matches` writes images on failure.
     """
@@ -193,6 +195,11 @@ def reference(config=None, *, cache_dir, update=False, artifacts_dir=None, **kwa
             loaded = None
         if loaded is not None and loaded.meta.get("metadata", {}).get("cache_key") != key:
             loaded = None
+        if loaded is not None:
+            try:
+                loaded.verify()  # every array against its SHA-256: a damaged cache is rendered again
+            except Exception:  # noqa: BLE001 - damaged, truncated or missing arrays
+                loaded = None
     if loaded is None:
         export(path, config.scene, config.probe, settings=config.settings, probe_layout=config.probe_layout,
                shadow_maps=config.shadow_maps, metadata={"cache_key": key, "configuration": config.description()})

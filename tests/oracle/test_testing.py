@@ -145,3 +145,22 @@ def test_a_damaged_cache_entry_is_rendered_again(cache):
     ref = reference("plane-small", cache_dir=cache)
     (ref.path / "oracle.json").write_text("{}")
     assert reference("plane-small", cache_dir=cache)["final"].shape == (48, 64, 3)
+
+
+@pytest.mark.parametrize("damage", ["flip a byte of an .npy", "truncate a .bin", "delete an .npy"])
+def test_a_cache_entry_with_a_damaged_array_is_rendered_again(cache, damage):
+    ref = reference("plane-small", cache_dir=cache)
+    good = np.array(ref["final"])
+    entry = ref.inputs.meta["arrays"][next(n for n in ref.inputs.names if n.endswith("final"))]
+    npy, binary = ref.path / entry["npy"], ref.path / entry["bin"]
+    if damage.startswith("flip"):
+        data = bytearray(npy.read_bytes())
+        data[-3] ^= 0xFF
+        npy.write_bytes(bytes(data))
+    elif damage.startswith("truncate"):
+        binary.write_bytes(binary.read_bytes()[:-8])
+    else:
+        npy.unlink()
+    again = reference("plane-small", cache_dir=cache)
+    assert np.array_equal(again["final"], good)
+    again.inputs.verify()  # the cache entry is whole again
