@@ -24,6 +24,8 @@ exported outputs bit for bit (tests/test_export.py proves it stage by stage).
 :func:`load_export` reads a directory back (:class:`Export`).
 """
 import math
+import os
+import shutil
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -31,12 +33,12 @@ import numpy as np
 
 from .._version import __version__
 from ..colour import LUMINANCE, luminance
-from ..errors import InputFileError, ParameterError
+from ..errors import InputFileError, ParameterError, ResourceError
 from ..io import atomic_output_dir, buffer_digest, describe_buffer, read_json, write_json
 from ..model.camera import Camera
 from ..model.lights import Lights
 from ..model.scene import Scene
-from ..pipeline import LAYERS, OUTPUT_FORMAT_VERSION, RenderSettings, apply_overrides, render
+from ..pipeline import LAYERS, OUTPUT_FORMAT_VERSION, RenderSettings, apply_overrides, available_memory, render
 from ..scenes import get_scene
 from ..stages.shading import noise_shifts, noise_texture
 from ..stages.shadow import FIT_MARGIN, ShadowFrames, fit_light_frames, light_basis, render_shadow_maps
@@ -128,6 +130,28 @@ def parse_shadow_maps(text, n_lights):
         if isinstance(index, bool) or not isinstance(index, (int, np.integer)) or not 0 <= index < n_lights:
             raise ParameterError(f"shadow-map index {index!r} is not a light index in [0, {n_lights - 1}]")
     return sorted({int(i) for i in indices})
+
+
+def check_export_size(settings, n_maps, out_dir):
+    """Refuse, before rendering, an export whose shadow maps would not fit in memory or on disk.
+
+    The maps are held in memory (float32, ``n_maps x resolution^2 x 4`` bytes, plus one copy
+    while they are written) and written twice (``.npy`` and ``.bin``).
+    """
+    maps = n_maps * settings.shadow_resolution**2 * 4
+    need, have = 2 * maps, available_memory()  # the render's own needs are checked by render()
+    what = f"{n_maps} shadow map(s) of {settings.shadow_resolution}^2"
+    if need > 0.8 * have:
+        raise ResourceError(f"exporting {what} needs about {need / 2**30:.1f} GiB of memory but only "
+                            f"{have / 2**30:.1f} GiB are available; export fewer maps (e.g. --shadow-maps 0,5,17) "
+                            "or lower the shadow resolution")
+    folder = os.path.abspath(os.fspath(out_dir))
+    while not os.path.exists(folder):
+        folder = os.path.dirname(folder)
+    free = shutil.disk_usage(folder).free
+    if 2 * maps > free:
+        raise ResourceError(f"exporting {what} writes about {2 * maps / 2**30:.1f} GiB but {folder} has only "
+                            f"{free / 2**30:.1f} GiB free")
 
 
 def light_view_projection(frames, directions):
@@ -270,8 +294,8 @@ def export(out_dir, scene="default", probe=None, *, settings=None, camera=None, 
         The content of ``oracle.json``.
     """
     resolved = apply_overrides(settings, RenderSettings, overrides)
-    if shadow_maps is not None:
-        parse_shadow_maps(shadow_maps, resolved.lights)  # validate before the render
+    indices = parse_shadow_maps(shadow_maps, resolved.lights)  # validate before the render
+    check_export_size(resolved, 3 if indices is None else len(indices), out_dir)
     result = render(scene, probe, settings=resolved, camera=camera, probe_layout=probe_layout, progress=progress)
     scene_obj = getattr(result, "scene", None) or get_scene(scene)
     arrays = oracle_arrays(result, scene_obj, shadow_maps=shadow_maps)

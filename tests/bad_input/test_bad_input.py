@@ -142,6 +142,9 @@ CLI_CASES = [
     ("animate-missing-files", ["animate", "a.obj", "b.obj"], "a.obj"),
     ("export-out-is-a-file", ["export", "sphere", "--out", F("good.obj")], "is not a directory"),
     ("compare-missing", ["compare", "nope_a", "nope_b"], "nope_a"),
+    ("export-maps-beyond-memory", ["export", "sphere", "--shadow-maps", "all", "--shadow-res", "8192",
+                                   "--lights", "4096"], "export fewer maps"),
+    ("export-map-index", ["export", "sphere", "--shadow-maps", "0,99"], "not a light index"),
 ]
 
 
