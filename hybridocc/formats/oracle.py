@@ -34,7 +34,7 @@ import numpy as np
 from .._version import __version__
 from ..colour import LUMINANCE, luminance
 from ..errors import InputFileError, ParameterError, ResourceError
-from ..io import atomic_output_dir, buffer_digest, describe_buffer, read_json, write_json
+from ..io import atomic_output_dir, buffer_digest, describe_buffer, read_exr, read_json, write_json
 from ..model.camera import Camera
 from ..model.lights import Lights
 from ..model.scene import Scene
@@ -43,7 +43,7 @@ from ..scenes import get_scene
 from ..stages.shading import noise_shifts, noise_texture
 from ..stages.shadow import FIT_MARGIN, ShadowFrames, fit_light_frames, light_basis, render_shadow_maps
 from ..stages.ssao import DEFAULT_BIAS_FRACTION, dither_rotations, filter_taps, ssao_kernel
-from .manifest import library_versions
+from .manifest import EXR_NAME, MANIFEST_NAME, library_versions
 from .render import stage_render
 
 __all__ = ["FORMAT", "FORMAT_VERSION", "ORACLE_NAME", "export", "oracle_arrays", "default_shadow_map_indices",
@@ -369,11 +369,22 @@ class Export:
         return self.array(name)
 
     def verify(self):
-        """Check every .npy and .bin against the SHA-256 of the index; InputFileError if one differs."""
+        """Check every .npy and .bin against the SHA-256 of the index, and that ``buffers.exr`` and
+        ``manifest.json`` beside it are this export's (their layers' digests are those of the
+        exported outputs, not another run's); InputFileError if anything differs."""
         for name, entry in self.meta["arrays"].items():
             for source in ("npy", "bin"):
                 if buffer_digest(self.array(name, source=source)) != entry["sha256"]:
                     raise InputFileError(f"{self.path / entry[source]}: SHA-256 differs from {ORACLE_NAME}")
+        expected = {layer: self.meta["arrays"][OUTPUT_PREFIX + layer]["sha256"] for layer in self.meta["outputs"]
+                    if OUTPUT_PREFIX + layer in self.meta["arrays"]}
+        manifest = read_json(self.path / MANIFEST_NAME)
+        layers = read_exr(self.path / EXR_NAME)
+        for layer, digest in expected.items():
+            recorded = manifest.get("buffers", {}).get(layer, {}).get("sha256") if isinstance(manifest, dict) else None
+            if layer not in layers or buffer_digest(layers[layer]) != digest or recorded != digest:
+                raise InputFileError(f"{self.path}: {EXR_NAME} / {MANIFEST_NAME} are not this export's (layer {layer!r} "
+                                     "differs from the exported output): the folder mixes two runs")
 
     @property
     def parameters(self):
