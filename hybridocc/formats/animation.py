@@ -2,6 +2,7 @@
 ``animation.json`` (docs/animation.md)."""
 import os
 import re
+import tempfile
 from dataclasses import asdict
 
 import numpy as np
@@ -84,7 +85,7 @@ def write_animation(results, out_dir, *, preview="gif", fps=None, exposure=None)
         fps = _check_fps(fps)
     exposure = check_optional_real("exposure", exposure, 0.0, lo_open=True)
     out_dir = _check_out_dir(out_dir)
-    entries, previews, first = [], [], None
+    entries, previews, first = [], _PreviewSpool(), None
     used = set()
     for position, result in enumerate(results):
         info = result.inputs.get("animation", {})
@@ -129,7 +130,7 @@ def write_animation(results, out_dir, *, preview="gif", fps=None, exposure=None)
                       "frame_max": max(frame_times)},
         "versions": library_versions(),
     }
-    with atomic_output_dir(out_dir) as staging:
+    with atomic_output_dir(out_dir) as staging, previews:
         if preview:
             _write_gif(staging.path(PREVIEW_NAME), previews, fps)
         write_json(staging.path(ANIMATION_MANIFEST_NAME), manifest)
@@ -158,10 +159,48 @@ def _gif_delay_ms(fps):
     return max(10, 10 * int(round(100.0 / fps)))
 
 
-def _write_gif(path, frames, fps):
-    import imageio.v3 as iio
+class _PreviewSpool:
+    """The tone-mapped preview frames, spooled to an unnamed temporary file as they come, so the
+    frames do not stay in memory while the animation renders; read back one at a time."""
 
+    def __init__(self):
+        self._file = None
+        self._shape = None
+        self.count = 0
+
+    def append(self, frame):
+        frame = np.ascontiguousarray(frame, np.uint8)
+        if self._file is None:
+            self._file, self._shape = tempfile.TemporaryFile(), frame.shape
+        self._file.write(frame.tobytes())
+        self.count += 1
+
+    def __iter__(self):
+        if self._file is None:
+            return
+        self._file.seek(0)
+        size = int(np.prod(self._shape))
+        for _ in range(self.count):
+            yield np.frombuffer(self._file.read(size), np.uint8).reshape(self._shape)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        if self._file is not None:
+            self._file.close()
+
+
+def _write_gif(path, frames, fps):
+    """The animated GIF of ``frames`` (an iterable of uint8 (H, W, 3)), through Pillow, as
+    ``imageio.v3.imwrite(path, frames, extension=".gif", duration=..., loop=0)`` writes it --
+    the same call, with the frames handed over one at a time.  Pillow's GIF writer keeps each
+    frame palettised (1 byte per pixel, cropped to what changed) until it writes the file."""
+    from PIL import Image
+
+    images = (Image.fromarray(frame) for frame in frames)
     try:
-        iio.imwrite(path, np.stack(frames), extension=".gif", duration=_gif_delay_ms(fps), loop=0)
+        first = next(images)
+        first.save(path, format="GIF", duration=_gif_delay_ms(fps), loop=0, save_all=True, append_images=images)
     except OSError as exc:
         raise InputFileError(f"{path}: cannot write the GIF preview ({exc})") from exc
