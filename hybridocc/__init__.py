@@ -17,7 +17,7 @@ from . import testing
 from ._version import __version__
 from .animation import (AnimatedObject, Animation, MeshSequence, ObjectAnimation, get_animation, iter_render_animation,
                         load_mesh_sequence, render_animation)
-from .errors import HybridoccError, InputFileError, ParameterError, ProbeError, ResourceError, SceneError
+from .errors import HybridoccError, HybridoccWarning, InputFileError, ParameterError, ProbeError, ResourceError, SceneError
 from .formats.animation import write_animation
 from .formats.oracle import load_export
 from .formats.render import read_render, write_render
@@ -36,7 +36,7 @@ from .stages.ssao import compute_ssao, filter_ao
 from .truth import TruthResult, TruthSettings, render_truth
 
 __all__ = [
-    "Camera", "frame_bounds", "HybridoccError", "InputFileError", "ParameterError", "ProbeError", "ResourceError",
+    "Camera", "frame_bounds", "HybridoccError", "HybridoccWarning", "InputFileError", "ParameterError", "ProbeError", "ResourceError",
     "SceneError", "Lights", "fibonacci_directions", "sample_probe", "LAYERS", "OUTPUT_FORMAT_VERSION",
     "RenderResult", "RenderSettings", "combine", "render", "Probe", "default_probe", "load_probe",
     "probe_integral", "uniform_probe", "GBuffer", "rasterize", "Scene", "default_scene", "get_scene",

@@ -39,6 +39,12 @@ class DistDependencyError(HybridoccError):
     """Dask (the ``dist`` extra) is not installed."""
 
 
+class HybridoccWarning(UserWarning):
+    """Input that renders, but to an image that is empty for a reason the user should know: no
+    pixel covered, or a light list that is black.  The command line prints it as one line,
+    ``hybridocc: warning: ...``."""
+
+
 class NonFiniteError(ParameterError):
     """The candidate holds NaN or Inf values; ``counts`` and ``positions`` say how many and where."""
 

@@ -14,6 +14,7 @@ about the long stages.
 """
 import os
 import time
+import warnings
 from dataclasses import asdict, dataclass, field, fields, replace
 
 import numpy as np
@@ -21,7 +22,7 @@ import numpy as np
 from ._validate import (check_choice, check_path, check_image_size, check_int, check_optional_int, check_optional_real, check_real,
                         check_seed)
 from ._version import __version__
-from .errors import ParameterError, ResourceError
+from .errors import HybridoccWarning, ParameterError, ResourceError
 from .io import buffer_digest, file_digest
 from .model.camera import Camera, frame_bounds
 from .model.lights import MAX_LIGHTS, Lights, sample_probe
@@ -271,6 +272,7 @@ def render(scene="default", probe=None, *, settings=None, camera=None, light_lis
 
     gbuffer = rasterize(scene, camera, fill_rule=settings.fill_rule)
     lap("gbuffer")
+    warn_if_empty(scene, gbuffer, lights)
     done = [0]
 
     def on_batch(count):
@@ -296,6 +298,18 @@ def render(scene="default", probe=None, *, settings=None, camera=None, light_lis
     }
     inputs["ssao_radius"] = ssao_radius
     return RenderResult(buffers, lights, camera, settings, timings, inputs, scene)
+
+
+def warn_if_empty(scene, gbuffer, lights):
+    """One :class:`HybridoccWarning` when the image will be empty: no pixel covered (the scene is
+    outside the view or its triangles are smaller than the pixel grid resolves), or every light
+    black (an all-zero probe)."""
+    if not gbuffer.covered.any():
+        warnings.warn(f"scene {scene.name!r} covers no pixel (outside the view, or triangles too small for the "
+                      "pixel grid): the image is background only", HybridoccWarning, stacklevel=3)
+    elif not np.any(np.asarray(lights.irradiance) > 0):
+        warnings.warn("every light has zero irradiance (an all-zero probe?): the image is black",
+                      HybridoccWarning, stacklevel=3)
 
 
 def combine(global_image, ao):

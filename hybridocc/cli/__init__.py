@@ -16,8 +16,9 @@ one line, ``hybridocc: error: ...``, and exits with status 2; nothing is written
 import argparse
 import importlib
 import sys
+import warnings
 
-from ..errors import HybridoccError
+from ..errors import HybridoccError, HybridoccWarning
 
 __all__ = ["COMMANDS", "build_parser", "main"]
 
@@ -37,10 +38,23 @@ def build_parser():
     return parser
 
 
+def _one_line_warning(message, category, filename, lineno, file=None, line=None):
+    """hybridocc's warnings as one line on stderr; others as Python prints them."""
+    if issubclass(category, HybridoccWarning):
+        print(f"hybridocc: warning: {message}", file=sys.stderr if file is None else file)
+    else:
+        _show_warning(message, category, filename, lineno, file, line)
+
+
+_show_warning = warnings.showwarning
+
+
 def main(argv=None):
     args = build_parser().parse_args(argv)
     try:
-        return _command_module(args.command).run(args)
+        with warnings.catch_warnings():
+            warnings.showwarning = _one_line_warning
+            return _command_module(args.command).run(args)
     except HybridoccError as exc:
         print(f"hybridocc: error: {exc}", file=sys.stderr)
         return 2

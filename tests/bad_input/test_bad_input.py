@@ -269,3 +269,23 @@ def test_python_api_raises_the_documented_error_in_one_line(call, kind, fragment
 
 def test_the_table_has_at_least_forty_cases_through_each_door():
     assert len(CLI_CASES) >= 40 and len(API_CASES) >= 40
+
+
+@pytest.mark.parametrize("scene, probe, fragment", [
+    ("tiny.obj", None, "covers no pixel"),
+    ("sphere", "black.exr", "zero irradiance"),
+], ids=["1e-30-triangle", "all-zero-probe"])
+def test_a_legitimately_empty_image_renders_with_one_warning_line(scene, probe, fragment, world, tmp_path, capsys):
+    (world["files"] / "tiny.obj").write_text("v 0 0 0\nv 1e-30 0 0\nv 0 0 1e-30\nf 1 2 3\n")
+    argv = ["render", str(world["files"] / scene) if scene.endswith(".obj") else scene, *TINY, "--out",
+            str(tmp_path / "run")]
+    if probe:
+        argv += ["--probe", str(world["files"] / probe)]
+    capsys.readouterr()
+    assert main(argv) == 0
+    err = capsys.readouterr().err
+    assert err.strip().splitlines() == [l for l in err.strip().splitlines() if l.startswith("hybridocc: warning: ")]
+    assert len(err.strip().splitlines()) == 1 and fragment in err
+    with pytest.warns(ho.HybridoccWarning, match=fragment):
+        ho.render(ho.load_scene(world["files"] / "tiny.obj") if scene.endswith(".obj") else scene,
+                  None if probe is None else str(world["files"] / probe), **{k: v for k, v in SMALL.items()})
