@@ -6,6 +6,7 @@ import tempfile
 from dataclasses import asdict
 
 import numpy as np
+from PIL import Image
 
 from .._validate import check_optional_real
 from ..animation.model import DEFAULT_FPS, _check_fps
@@ -196,8 +197,6 @@ def _write_gif(path, frames, fps):
     ``imageio.v3.imwrite(path, frames, extension=".gif", duration=..., loop=0)`` writes it --
     the same call, with the frames handed over one at a time.  Pillow's GIF writer keeps each
     frame palettised (1 byte per pixel, cropped to what changed) until it writes the file."""
-    from PIL import Image
-
     images = (Image.fromarray(frame) for frame in frames)
     try:
         first = next(images)
