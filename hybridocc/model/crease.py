@@ -96,7 +96,7 @@ def groups(vertices, faces, angle_degrees):
     return out + [np.array([k], np.int64) for k in loose]
 
 
-def crease_split(mesh, angle_degrees):
+def crease_split(mesh, angle_degrees, *, return_source=False):
     """``(vertices (V', 3) float64, faces (F, 3) int64)`` of ``mesh`` split at creases.
 
     Parameters
@@ -104,6 +104,9 @@ def crease_split(mesh, angle_degrees):
     mesh : trimesh.Trimesh
     angle_degrees : float
         In (0, 180): adjacent faces whose normals differ by less stay connected.
+    return_source : bool
+        Also return ``source`` (V',) int64, the original vertex of each new one (so per-vertex
+        data such as albedo follows: ``albedo[source]``).
     """
     if isinstance(angle_degrees, bool) or not isinstance(angle_degrees, (int, float, np.integer, np.floating)) \
             or not 0.0 < float(angle_degrees) < 180.0:
@@ -112,7 +115,8 @@ def crease_split(mesh, angle_degrees):
     faces = np.asarray(mesh.faces, np.int64)
     parts = groups(vertices, faces, float(angle_degrees))
     if parts is None:
-        return vertices.copy(), faces.copy()
+        out = vertices.copy(), faces.copy()
+        return out + (np.arange(len(vertices), dtype=np.int64),) if return_source else out
     group = np.empty(len(faces), np.int64)
     for g, members in enumerate(parts):
         group[members] = g
@@ -120,7 +124,7 @@ def crease_split(mesh, angle_degrees):
     if legacy is not None:
         check_table()
         parts = [np.asarray(p, np.int64) for p in legacy]
-    out_v, out_f, offset = [], [], 0
+    out_v, out_f, out_s, offset = [], [], [], 0
     remap = np.empty(len(vertices), np.int64)
     for members in parts:
         current = faces[members]
@@ -128,5 +132,7 @@ def crease_split(mesh, angle_degrees):
         remap[used] = np.arange(len(used)) + offset
         out_f.append(remap[current])
         out_v.append(vertices[used])
+        out_s.append(used)
         offset += len(used)
-    return np.concatenate(out_v), np.concatenate(out_f)
+    out = np.concatenate(out_v), np.concatenate(out_f)
+    return out + (np.concatenate(out_s),) if return_source else out

@@ -65,3 +65,10 @@ def test_faces_with_a_non_manifold_edge_are_not_joined_across_it():
     v = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1]], float)
     f = np.array([[0, 1, 2], [1, 0, 3], [0, 1, 4]])
     assert crease.face_adjacency(f, len(v)).shape == (0, 2)
+
+
+def test_the_source_of_every_new_vertex_is_the_original_at_its_position():
+    mesh = trimesh.creation.cylinder(radius=0.3, height=1.0, sections=9)
+    v, f, source = crease.crease_split(mesh, 30, return_source=True)
+    assert len(source) == len(v) and np.array_equal(v, np.asarray(mesh.vertices, np.float64)[source])
+    assert len(v) > len(mesh.vertices)  # the caps were split off
