@@ -25,7 +25,7 @@ _EXPORTS = {
     **dict.fromkeys(["AnimatedObject", "Animation", "MeshSequence", "ObjectAnimation", "get_animation",
                      "iter_render_animation", "load_mesh_sequence", "render_animation"], "animation"),
     **dict.fromkeys(["HybridoccError", "InputFileError", "ParameterError", "ProbeError", "ResourceError",
-                     "SceneError"], "errors"),
+                     "SceneError", "HybridoccWarning"], "errors"),
     "write_animation": "formats.animation", "load_export": "formats.oracle", "read_render": "formats.render",
     "write_render": "formats.render", "write_truth": "formats.truth",
     "Camera": "model.camera", "frame_bounds": "model.camera",

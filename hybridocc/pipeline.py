@@ -14,14 +14,15 @@ about the long stages.
 """
 import os
 import time
+import warnings
 from dataclasses import asdict, dataclass, field, fields, replace
 
 import numpy as np
 
-from ._validate import (check_choice, check_image_size, check_int, check_optional_int, check_optional_real, check_real,
+from ._validate import (check_choice, check_path, check_image_size, check_int, check_optional_int, check_optional_real, check_real,
                         check_seed)
 from ._version import __version__
-from .errors import ParameterError, ResourceError
+from .errors import HybridoccWarning, ParameterError, ResourceError
 from .io import buffer_digest, file_digest
 from .model.camera import Camera, frame_bounds
 from .model.background import probe_background
@@ -184,10 +185,11 @@ def resolve_scene(scene, crease_angle=DEFAULT_CREASE_ANGLE):
     elif str(scene) in BUILTIN_SCENES:
         info = {"source": f"builtin:{scene}"}
     else:
-        info = {"source": str(scene)}
+        info = {"source": check_path("scene (a Scene, a built-in name or a mesh file path)", scene)}
     resolved = get_scene(scene, crease_angle=crease_angle)
     if not info["source"].startswith(("array", "builtin:")):
         info["file_sha256"] = file_digest(info["source"])
+        info["absolute_path"] = os.path.abspath(info["source"])
     info.update(name=resolved.name, triangles=int(resolved.triangle_count), vertices=int(len(resolved.vertices)),
                 geometry_sha256=resolved.digest())
     return resolved, info
@@ -201,9 +203,12 @@ def resolve_probe(probe, layout="auto", rotation=0.0):
         resolved, info = default_probe(), {"source": "builtin:default"}
     elif isinstance(probe, Probe):
         resolved, info = probe, {"source": "array"}
-    else:
+    elif isinstance(probe, (str, os.PathLike)):
         resolved = load_probe(probe, layout=layout)
-        info = {"source": str(probe), "file_sha256": file_digest(probe)}
+        info = {"source": os.fspath(probe), "file_sha256": file_digest(probe), "absolute_path": os.path.abspath(probe)}
+    else:
+        raise ParameterError(f"probe must be a hybridocc.Probe, a probe file path or None, got {type(probe).__name__}"
+                             + (" (wrap an array in hybridocc.Probe(radiance, layout))" if isinstance(probe, np.ndarray) else ""))
     if rotation:
         resolved = resolved.rotated(rotation)
     info.update(layout=resolved.layout, shape=list(resolved.radiance.shape),
@@ -308,6 +313,8 @@ def render(scene="default", probe=None, *, settings=None, camera=None, light_lis
     RenderResult
     """
     settings = apply_overrides(settings, RenderSettings, overrides)
+    if progress is not None and not callable(progress):
+        raise ParameterError(f"progress must be a callable(stage, done, total) or None, got {type(progress).__name__}")
     timings = {}
     lap = stopwatch(timings)
     scene, inputs, camera, settings = resolve_view(scene, camera, settings)
@@ -324,6 +331,7 @@ def render(scene="default", probe=None, *, settings=None, camera=None, light_lis
 
     gbuffer = rasterize(scene, camera, fill_rule=settings.fill_rule)
     lap("gbuffer")
+    warn_if_empty(scene, gbuffer, lights)
     done = [0]
 
     def on_batch(count):
@@ -351,6 +359,18 @@ def render(scene="default", probe=None, *, settings=None, camera=None, light_lis
         buffers["background"] = probe_background(probe, camera, gbuffer.triangle_id)
     inputs["ssao_radius"] = ssao_radius
     return RenderResult(buffers, lights, camera, settings, timings, inputs, scene)
+
+
+def warn_if_empty(scene, gbuffer, lights):
+    """One :class:`HybridoccWarning` when the image will be empty: no pixel covered (the scene is
+    outside the view or its triangles are smaller than the pixel grid resolves), or every light
+    black (an all-zero probe)."""
+    if not gbuffer.covered.any():
+        warnings.warn(f"scene {scene.name!r} covers no pixel (outside the view, or triangles too small for the "
+                      "pixel grid): the image is background only", HybridoccWarning, stacklevel=3)
+    elif not np.any(np.asarray(lights.irradiance) > 0):
+        warnings.warn("every light has zero irradiance (an all-zero probe?): the image is black",
+                      HybridoccWarning, stacklevel=3)
 
 
 def combine(global_image, ao):

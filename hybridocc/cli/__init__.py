@@ -16,9 +16,10 @@ one line, ``hybridocc: error: ...``, and exits with status 2; nothing is written
 import argparse
 import importlib
 import sys
+import warnings
 
 from .._version import __version__
-from ..errors import HybridoccError
+from ..errors import HybridoccError, HybridoccWarning
 
 from ._commands import COMMANDS
 
@@ -44,12 +45,25 @@ def build_parser(command=None):
     return parser
 
 
+def _one_line_warning(message, category, filename, lineno, file=None, line=None):
+    """hybridocc's warnings as one line on stderr; others as Python prints them."""
+    if issubclass(category, HybridoccWarning):
+        print(f"hybridocc: warning: {message}", file=sys.stderr if file is None else file)
+    else:
+        _show_warning(message, category, filename, lineno, file, line)
+
+
+_show_warning = warnings.showwarning
+
+
 def main(argv=None):
     argv = sys.argv[1:] if argv is None else list(argv)
     command = next((a for a in argv if not a.startswith("-")), "")  # the subcommand is the first positional
     args = build_parser(command if command in COMMANDS else "").parse_args(argv)
     try:
-        return _command_module(args.command).run(args)
+        with warnings.catch_warnings():
+            warnings.showwarning = _one_line_warning
+            return _command_module(args.command).run(args)
     except HybridoccError as exc:
         print(f"hybridocc: error: {exc}", file=sys.stderr)
         return 2

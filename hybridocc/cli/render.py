@@ -3,6 +3,7 @@
 import sys
 
 from ..formats.render import write_render
+from ..io import check_output_dir
 from ..oracle.reproducibility import verify_manifest
 from ..pipeline import render
 from ._commands import COMMANDS
@@ -43,6 +44,7 @@ def run(args):
         return run_verify(args)
     settings, camera, exposure = settings_from_args(args), camera_from_args(args), exposure_from_args(args)
     compile_note(args.quiet)
+    check_output_dir(args.out)  # before the render, not after it
     progress, close = progress_bar(args.quiet)
     try:
         result = render(args.scene, args.probe, settings=settings, camera=camera, probe_layout=args.probe_layout,

@@ -1,10 +1,12 @@
 """The directory of a render: ``buffers.exr`` (every layer), ``final.png`` and ``manifest.json``
 (docs/output_format.md), written all or nothing."""
+import os
 from pathlib import Path
 
 from ..io import (DEFAULT_EXPOSURE_EV, atomic_output_dir, preview_description, preview_srgb, read_exr, read_json,
                   write_exr, write_json, write_png)
-from ..pipeline import LAYERS, OPTIONAL_LAYERS, OUTPUT_FORMAT_VERSION
+from ..errors import InputFileError, ParameterError
+from ..pipeline import LAYERS, OPTIONAL_LAYERS, OUTPUT_FORMAT_VERSION, RenderResult
 from .manifest import EXR_NAME, MANIFEST_NAME, PNG_NAME, build_manifest
 
 __all__ = ["write_render", "read_render", "render_manifest", "stage_render"]
@@ -35,14 +37,47 @@ def write_render(result, out_dir, *, png=True, exposure=DEFAULT_EXPOSURE_EV):
     ``exposure``: EV of the preview (:func:`~hybridocc.io.preview_srgb`; None = automatic).
     Returns the manifest dict.  Nothing appears in ``out_dir`` unless every file was written.
     """
+    if not isinstance(result, RenderResult):
+        raise ParameterError(f"write_render needs a hybridocc.RenderResult, got {type(result).__name__}")
     with atomic_output_dir(out_dir) as staging:
-        return stage_render(staging, result, png=png, exposure=exposure)
+        manifest = stage_render(staging, result, png=png, exposure=exposure)
+    remove_other_run(out_dir)
+    return manifest
+
+
+#: the index of an export (hybridocc/formats/oracle.py), named here to keep the layers apart
+_EXPORT_INDEX = "oracle.json"
+
+
+def remove_other_run(out_dir):
+    """A folder is one run's, whole: after a render is written into a folder that held an export,
+    the export's index and the arrays it lists go (the render replaced its buffers.exr,
+    final.png and manifest.json, so what stayed would describe another run)."""
+    index = os.path.join(os.fspath(out_dir), _EXPORT_INDEX)
+    if not os.path.isfile(index):
+        return
+    try:
+        arrays = read_json(index).get("arrays", {})
+        names = {entry[k] for entry in arrays.values() for k in ("npy", "bin") if isinstance(entry.get(k), str)}
+    except (InputFileError, AttributeError, TypeError):
+        names = set()
+    os.unlink(index)  # first: without it the folder no longer claims to be an export
+    for name in names:
+        if os.path.basename(name) == name:
+            try:
+                os.unlink(os.path.join(os.fspath(out_dir), name))
+            except FileNotFoundError:
+                pass
 
 
 def stage_render(staging, result, *, png=True, exposure=DEFAULT_EXPOSURE_EV):
     """Write a render's three files into an :class:`~hybridocc.io.OutputStaging`; returns the manifest."""
     manifest = render_manifest(result)
     manifest["preview"] = preview_description(exposure)
+    manifest["inputs"] = {key: dict(value) if isinstance(value, dict) else value for key, value in manifest["inputs"].items()}
+    for info in manifest["inputs"].values():  # where verify finds the input files again
+        if isinstance(info, dict) and "absolute_path" in info:
+            info["relative_to_manifest"] = os.path.relpath(info["absolute_path"], os.path.abspath(staging.out_dir))
     write_exr(staging.path(EXR_NAME), {name: result.buffers[name] for name in result_layers(result)},
               metadata={"hybridocc.output_format_version": str(OUTPUT_FORMAT_VERSION)})
     if png:

@@ -179,17 +179,20 @@ def frame_bounds(bounds, width=640, height=480, *, fov_y=40.0, azimuth=30.0, ele
     bounds : (2, 3) array_like
         Minimum and maximum corner of the scene box.
     """
+    try:
+        bounds = np.asarray(bounds, np.float64)
+    except (TypeError, ValueError):
+        raise ParameterError(f"bounds must be a (2, 3) array of numbers, got {type(bounds).__name__}") from None
+    if bounds.shape != (2, 3) or not np.isfinite(bounds).all() or (bounds[0] > bounds[1]).any():
+        raise ParameterError(f"bounds must be a finite (2, 3) array with min <= max, got shape {bounds.shape}")
     width, height = check_image_size(width, height)
     fov_y = check_real("fov_y (degrees)", fov_y, 0.0, 179.0, lo_open=True, hi_open=True)
     azimuth, elevation = check_real("azimuth", azimuth), check_real("elevation", elevation, -90.0, 90.0)
     margin = check_real("margin", margin, 0.0, lo_open=True)
-    try:
-        bounds = np.asarray(bounds, np.float64)
-    except (TypeError, ValueError):
-        bounds = None
-    if bounds is None or bounds.shape != (2, 3) or not np.isfinite(bounds).all():
-        raise ParameterError(f"bounds must be a (2, 3) array of finite numbers, got {bounds!r}")
     centre = bounds.mean(axis=0)
+    if not np.isfinite(bounds[1] - bounds[0]).all() or np.abs(bounds).max() > 1e15:
+        raise ParameterError(f"bounds reach {np.abs(bounds).max():.3g}: too large to frame automatically "
+                             "(at most 1e15); rescale the scene or give a camera")
     az, el = float(smath.radians(azimuth)), float(smath.radians(elevation))
     sin, cos = smath.sin, smath.cos
     back = np.array([sin(az) * cos(el), sin(el), cos(az) * cos(el)], np.float64)  # target -> eye

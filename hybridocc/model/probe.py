@@ -44,7 +44,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import _setup_math as smath
-from .._validate import check_real
+from .._validate import check_path, check_real
 from ..errors import InputFileError, ParameterError, ProbeError
 from ..io import read_exr_channels, write_exr_channels
 from ..io.hdr import read_hdr_rgb, sniff_image_kind
@@ -536,7 +536,7 @@ def load_probe(path, *, layout="auto", rotation=0.0):
     """
     if layout not in ("auto",) + LAYOUTS:
         raise ParameterError(f"layout must be 'auto', 'latlong' or 'angular', got {layout!r}")
-    path = os.fspath(path)
+    path = check_path("probe path", path)
     if not os.path.isfile(path):
         raise InputFileError(f"probe file not found: {path!r}")
     kind = sniff_image_kind(path)

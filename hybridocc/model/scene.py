@@ -26,11 +26,16 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
+from .._validate import check_path
 from ..colour import srgb_to_linear
 from .._validate import check_real
 from ..errors import InputFileError, SceneError
+from .crease import crease_split
+from .scene_files import check_scene_file
 
 DEFAULT_ALBEDO = 0.8
+#: largest accepted |vertex coordinate|: its square, 1e36, still fits float32 (max 3.4e38)
+MAX_COORDINATE = 1e18
 
 
 @dataclass(frozen=True, eq=False)
@@ -44,8 +49,8 @@ class Scene:
     name: str = "scene"
 
     def __post_init__(self):
-        v = np.ascontiguousarray(self.vertices, np.float32)
-        f = np.ascontiguousarray(self.faces, np.int32) if np.size(self.faces) else np.zeros((0, 3), np.int32)
+        v = _numeric(self.vertices, np.float32, "vertices", self.name)
+        f = _numeric(self.faces, np.int32, "faces", self.name) if np.size(self.faces) else np.zeros((0, 3), np.int32)
         if v.ndim != 2 or v.shape[1] != 3 or len(v) == 0:
             raise SceneError(f"scene {self.name!r}: vertices must be a non-empty (V, 3) array, got shape {np.shape(self.vertices)}")
         if f.ndim != 2 or f.shape[1] != 3 or len(f) == 0:
@@ -53,6 +58,10 @@ class Scene:
         bad = ~np.isfinite(v).all(axis=1)
         if bad.any():
             raise SceneError(f"scene {self.name!r}: {int(bad.sum())} vertices are NaN or Inf (first: vertex {int(np.argmax(bad))})")
+        too_large = float(np.abs(v).max())
+        if too_large > MAX_COORDINATE:
+            raise SceneError(f"scene {self.name!r}: vertex coordinates reach {too_large:.3g}, beyond the "
+                             f"supported magnitude {MAX_COORDINATE:.0e} (squares would overflow float32); rescale it")
         if f.min() < 0 or f.max() >= len(v):
             raise SceneError(f"scene {self.name!r}: face indices must lie in [0, {len(v) - 1}], found [{f.min()}, {f.max()}]")
         n = _as_vertex_array(self.normals, len(v), "normals", self.name)
@@ -63,6 +72,10 @@ class Scene:
             raise SceneError(f"scene {self.name!r}: albedo must lie in [0, 1]")
         if not (triangle_areas(v, f) > 0).any():
             raise SceneError(f"scene {self.name!r}: all {len(f)} triangles are degenerate (zero area)")
+        zero = ((n[:, 0] * n[:, 0] + n[:, 1] * n[:, 1]) + n[:, 2] * n[:, 2]) < 1e-12
+        if zero.any():
+            raise SceneError(f"scene {self.name!r}: {int(zero.sum())} vertex normals are zero (first: vertex "
+                             f"{int(np.argmax(zero))}); normals must be unit vectors")
         for field, value in (("vertices", v), ("faces", f), ("normals", n), ("albedo", a)):
             value.setflags(write=False)
             object.__setattr__(self, field, value)
@@ -95,8 +108,26 @@ class Scene:
         return Scene(vertices, self.faces, normals, self.albedo, self.name)
 
 
+def _numeric(values, dtype, what, name):
+    """``values`` as a contiguous array of ``dtype``; anything that is not numbers is a SceneError."""
+    if isinstance(values, (str, bytes)):
+        raise SceneError(f"scene {name!r}: {what} must be an array of numbers, got {type(values).__name__}")
+    try:
+        if np.dtype(dtype).kind == "i":
+            array = np.asarray(values)
+            if array.dtype.kind not in "iu" and not (array.dtype.kind == "f" and np.all(array == np.round(array))):
+                raise SceneError(f"scene {name!r}: {what} must be integer vertex indices, got dtype {array.dtype}")
+            if array.size and (array.min() < np.iinfo(np.int32).min or array.max() > np.iinfo(np.int32).max):
+                raise SceneError(f"scene {name!r}: {what} hold indices beyond int32")
+        return np.ascontiguousarray(values, dtype)
+    except (TypeError, ValueError, OverflowError) as exc:
+        if isinstance(exc, SceneError):
+            raise
+        raise SceneError(f"scene {name!r}: {what} must be an array of numbers ({exc})") from None
+
+
 def _as_vertex_array(values, count, what, name):
-    arr = np.ascontiguousarray(values, np.float32)
+    arr = _numeric(values, np.float32, what, name)
     if arr.shape != (count, 3):
         raise SceneError(f"scene {name!r}: {what} must have shape ({count}, 3), got {arr.shape}")
     return arr
@@ -143,7 +174,8 @@ def load_scene(path, *, crease_angle=DEFAULT_CREASE_ANGLE):
 
     * 0 (the default): flat -- every triangle gets three vertices of its own, all with its face
       normal (vertex count 3F; the albedo is copied to the new vertices);
-    * in (0, 180): trimesh's ``graph.smooth_shade`` splits vertices at edges whose faces meet
+    * in (0, 180): :func:`~hybridocc.model.crease.crease_split` (trimesh's ``smooth_shade``
+      grouping, in a CPU-independent order) splits vertices at edges whose faces meet
       at more than ``crease_angle`` (a box's 90 deg edges stay sharp for angles below 90), then
       area-weighted vertex normals are taken over the faces sharing each vertex;
     * 180: the file's shared vertices as they are, with area-weighted vertex normals (smooth
@@ -163,10 +195,11 @@ def load_scene(path, *, crease_angle=DEFAULT_CREASE_ANGLE):
     SceneError
         It holds no triangles, non-finite vertices, or only degenerate triangles.
     """
-    path = Path(path)
+    path = Path(check_path("scene path", path))
     if not path.is_file():
         raise InputFileError(f"scene file not found: {path}")
     crease_angle = check_real("crease_angle", crease_angle, 0.0, 180.0)
+    check_scene_file(path)
     try:
         loaded = trimesh.load(str(path), force="scene", process=False)
         meshes = _placed_meshes(loaded)
@@ -197,6 +230,10 @@ def _flatten_mesh(mesh, path, crease_angle=180.0):
     faces = np.asarray(mesh.faces, np.int64)
     if not np.isfinite(vertices).all():
         raise SceneError(f"scene file {path}: NaN or Inf vertex coordinates")
+    if faces.ndim != 2 or faces.shape[1] != 3 or faces.min() < 0 or faces.max() >= len(vertices):
+        raise SceneError(f"scene file {path}: face indices must lie in [0, {len(vertices) - 1}], found "
+                         f"[{faces.min()}, {faces.max()}]" if faces.ndim == 2 and faces.size else
+                         f"scene file {path}: faces of shape {faces.shape} are not triangles")
     albedo = _mesh_albedo(mesh, len(vertices))
     if "vertex_normals" in mesh._cache and len(mesh.vertex_normals) == len(vertices):
         return vertices, faces, normalize_or_up(mesh.vertex_normals), albedo  # the file's own normals
@@ -205,15 +242,10 @@ def _flatten_mesh(mesh, path, crease_angle=180.0):
         vertices, albedo = vertices[corners], albedo[corners]
         faces = np.arange(len(corners), dtype=np.int64).reshape(-1, 3)
     elif crease_angle < 180.0:
-        split = trimesh.graph.smooth_shade(trimesh.Trimesh(vertices, faces, process=False),
-                                           angle=np.radians(crease_angle), facet_minarea=None)
-        new_vertices = np.asarray(split.vertices, np.float64)
-        # smooth_shade reorders faces: each new vertex takes the albedo of the first original
-        # vertex at exactly its position (positions are copied, not recomputed)
-        _, first, inverse = np.unique(np.concatenate([vertices, new_vertices]), axis=0, return_index=True,
-                                      return_inverse=True)
-        albedo = albedo[first[inverse.reshape(-1)[len(vertices):]]]
-        vertices, faces = new_vertices, np.asarray(split.faces, np.int64)
+        # CPU-independent splitting (crease.py); each new vertex keeps its source vertex's albedo
+        vertices, faces, source = crease_split(trimesh.Trimesh(vertices, faces, process=False), crease_angle,
+                                               return_source=True)
+        albedo = albedo[source]
     return vertices, faces, vertex_normals(vertices, faces), albedo
 
 
@@ -253,8 +285,8 @@ def mesh_part(mesh, albedo, *, crease_degrees=None):
     caps get flat normals; None keeps the mesh's shared vertices (smooth shading).
     """
     if crease_degrees is not None:
-        mesh = trimesh.graph.smooth_shade(mesh, angle=np.radians(crease_degrees), facet_minarea=None)
-    vertices = np.asarray(mesh.vertices, np.float64)
-    faces = np.asarray(mesh.faces, np.int64)
+        vertices, faces = crease_split(mesh, crease_degrees)  # a CPU-independent order (crease.py)
+    else:
+        vertices, faces = np.asarray(mesh.vertices, np.float64), np.asarray(mesh.faces, np.int64)
     normals = vertex_normals(vertices, faces)
     return vertices, faces, normals, np.tile(np.asarray(albedo, np.float32), (len(vertices), 1))
