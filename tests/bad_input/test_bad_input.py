@@ -116,7 +116,7 @@ CLI_CASES = [
     ("not-glb", ["render", F("notglb.glb")], "no 'glTF' magic"),
     ("missing-probe", ["render", "sphere", "--probe", "nope.exr"], "probe file not found"),
     ("truncated-probe", ["render", "sphere", "--probe", F("truncated.exr")], "corrupt or truncated OpenEXR"),
-    ("random-probe", ["render", "sphere", "--probe", F("random.exr")], "not an OpenEXR file"),
+    ("random-probe", ["render", "sphere", "--probe", F("random.exr")], "is not an OpenEXR, Radiance RGBE (.hdr, .pic) or PFM file"),
     ("negative-probe", ["render", "sphere", "--probe", F("negative.exr")], "negative"),
     ("squat-probe", ["render", "sphere", "--probe", F("squat.exr")], "cannot tell the probe layout"),
     ("width-0", ["render", "sphere", "--width", "0"], "width"),
