@@ -34,14 +34,16 @@ from .stages.raster import FILL_RULES, rasterize
 from .stages.shading import shade_global
 from .stages.shadow import MAX_SHADOW_RESOLUTION, default_batch_size
 from .stages.ssao import MAX_SAMPLES, MAX_TILE, compute_ssao, filter_ao
+from .stages.texture import textured_gbuffer
 
 #: bumped whenever any output bit of a given configuration changes (see CHANGELOG.md)
 OUTPUT_FORMAT_VERSION = 4
 
 #: the buffers of a render, in the order they are written
 LAYERS = ("final", "global", "visibility", "ao", "ao_raw", "depth", "normal", "albedo", "position", "triangle_id")
-#: layers written after LAYERS when the settings ask for them (``background``)
-OPTIONAL_LAYERS = ("background",)
+#: layers written after LAYERS when the settings ask for them (``background``) or the scene has
+#: textures (``uv``, docs/spec.md "Textures")
+OPTIONAL_LAYERS = ("background", "uv")
 
 
 @dataclass(frozen=True)
@@ -323,6 +325,7 @@ def render(scene="default", probe=None, *, settings=None, camera=None, light_lis
     lap("lights")
 
     gbuffer = rasterize(scene, camera, fill_rule=settings.fill_rule)
+    gbuffer, uv = textured_gbuffer(scene, gbuffer)
     lap("gbuffer")
     done = [0]
 
@@ -349,6 +352,8 @@ def render(scene="default", probe=None, *, settings=None, camera=None, light_lis
     }
     if settings.background:
         buffers["background"] = probe_background(probe, camera, gbuffer.triangle_id)
+    if uv is not None:
+        buffers["uv"] = uv
     inputs["ssao_radius"] = ssao_radius
     return RenderResult(buffers, lights, camera, settings, timings, inputs, scene)
 

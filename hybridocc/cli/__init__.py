@@ -16,6 +16,7 @@ one line, ``hybridocc: error: ...``, and exits with status 2; nothing is written
 import argparse
 import importlib
 import sys
+import warnings
 
 from .._version import __version__
 from ..errors import HybridoccError
@@ -44,12 +45,19 @@ def build_parser(command=None):
     return parser
 
 
+def _one_line_warning(message, category, filename, lineno, file=None, line=None):
+    """Warnings (e.g. what a scene file asks for that cannot be honoured) as one line on stderr."""
+    print(f"hybridocc: warning: {message}", file=sys.stderr if file is None else file)
+
+
 def main(argv=None):
     argv = sys.argv[1:] if argv is None else list(argv)
     command = next((a for a in argv if not a.startswith("-")), "")  # the subcommand is the first positional
     args = build_parser(command if command in COMMANDS else "").parse_args(argv)
     try:
-        return _command_module(args.command).run(args)
+        with warnings.catch_warnings():  # restores showwarning afterwards
+            warnings.showwarning = _one_line_warning
+            return _command_module(args.command).run(args)
     except HybridoccError as exc:
         print(f"hybridocc: error: {exc}", file=sys.stderr)
         return 2

@@ -13,7 +13,9 @@ Contract (docs/oracle.md, "Export"): :func:`export` renders a configuration with
   equivalent view / orthographic projection pair), texel sizes, depth ranges and windows, a
   chosen subset of shadow maps, the noise texture and per-light tile shifts, the SSAO kernel,
   dither rotations and filter taps, and every stage output ``output_<layer>`` for
-  :data:`hybridocc.pipeline.LAYERS`;
+  :data:`hybridocc.pipeline.LAYERS`; for a textured scene also ``scene_uv``,
+  ``scene_face_texture``, ``texture_wraps``, ``texture_<k>`` and ``output_uv`` (docs/spec.md,
+  "Textures");
 * ``buffers.exr``, ``final.png`` and ``manifest.json`` exactly as ``hybridocc render`` writes
   them, so an export directory is also a render directory (``hybridocc compare`` reads both).
 
@@ -36,6 +38,7 @@ from ..io import DEFAULT_EXPOSURE_EV, atomic_output_dir, buffer_digest, describe
 from ..model.camera import Camera
 from ..model.lights import Lights
 from ..model.scene import Scene
+from ..model.texture import WRAP_MODES, Texture
 from ..pipeline import LAYERS, OUTPUT_FORMAT_VERSION, RenderSettings, apply_overrides, render
 from ..scenes import get_scene
 from ..stages.shading import noise_shifts, noise_texture
@@ -82,6 +85,14 @@ DESCRIPTIONS = {
     "ssao_rotations": "(T, T, 3, 3) dither rotation of each tile cell, acting on column vectors",
     "ssao_filter_taps": "(2 (T // 2) + 1,) 1-D weights of the edge-aware filter",
 }
+#: the arrays written for textured scenes only (docs/spec.md "Textures")
+TEXTURE_DESCRIPTIONS = {
+    "scene_uv": "(V, 2) per-vertex texture coordinates (TEXCOORD_0; v = 0 is the image's bottom row)",
+    "scene_face_texture": "(F,) index of each triangle's base-colour texture, -1 = untextured",
+    "texture_wraps": "(T, 2) wrap modes (s, t) of each texture: 0 repeat, 1 clamp to edge, 2 mirrored repeat",
+}
+#: description of ``texture_<k>``, one per texture of a textured scene
+TEXTURE_DESCRIPTION = "(H, W, 3) linear RGB base-colour texture (sRGB-decoded), row 0 = the image's top row"
 OUTPUT_DESCRIPTIONS = {
     "final": "(H, W, 3) global x ao", "global": "(H, W, 3) global part, linear RGB",
     "visibility": "(H, W) luminance-weighted shadow visibility", "ao": "(H, W) filtered ambient occlusion",
@@ -90,6 +101,7 @@ OUTPUT_DESCRIPTIONS = {
     "albedo": "(H, W, 3) interpolated albedo (0 on background)",
     "position": "(H, W, 3) world position reconstructed from depth",
     "triangle_id": "(H, W) index of the covering triangle, -1 = background",
+    "uv": "(H, W, 2) interpolated texture coordinates the albedo was sampled at (textured scenes only)",
 }
 
 
@@ -201,9 +213,19 @@ def oracle_arrays(result, scene, *, shadow_maps=None):
         "ssao_rotations": dither_rotations(tile=settings.ssao_tile, seed=settings.seed),
         "ssao_filter_taps": filter_taps(settings.ssao_tile),
     }
-    for layer in LAYERS:
+    if scene.textures:
+        arrays.update({"scene_uv": scene.uv, "scene_face_texture": scene.face_texture,
+                       "texture_wraps": np.array([[WRAP_MODES[t.wrap_s], WRAP_MODES[t.wrap_t]] for t in scene.textures],
+                                                 np.int32)})
+        arrays.update({f"texture_{k}": t.image for k, t in enumerate(scene.textures)})
+    for layer in output_layers(result):
         arrays[OUTPUT_PREFIX + layer] = result.buffers[layer]
     return {name: np.ascontiguousarray(array) for name, array in arrays.items()}
+
+
+def output_layers(result):
+    """:data:`LAYERS`, then ``uv`` where the render has one (a textured scene)."""
+    return LAYERS + (("uv",) if "uv" in result.buffers else ())
 
 
 def _parameters(result, scene, arrays):
@@ -233,7 +255,9 @@ def _array_entry(name, array):
 
     entry = describe_buffer(array)
     entry.update(npy=f"{name}.npy", bin=f"{name}.bin", byte_order="little")
-    entry["description"] = DESCRIPTIONS.get(name) or OUTPUT_DESCRIPTIONS.get(name[len(OUTPUT_PREFIX):], "")
+    entry["description"] = (DESCRIPTIONS.get(name) or TEXTURE_DESCRIPTIONS.get(name)
+                            or OUTPUT_DESCRIPTIONS.get(name[len(OUTPUT_PREFIX):])
+                            or (TEXTURE_DESCRIPTION if name.startswith("texture_") else ""))
     return entry
 
 
@@ -281,7 +305,7 @@ def export(out_dir, scene="default", probe=None, *, settings=None, camera=None, 
         "hybridocc_version": __version__, "settings": asdict(result.settings), "inputs": result.inputs,
         "parameters": _parameters(result, scene_obj, arrays),
         "arrays": {name: _array_entry(name, array) for name, array in arrays.items()},
-        "outputs": list(LAYERS), "versions": library_versions(),
+        "outputs": list(output_layers(result)), "versions": library_versions(),
     }
     if metadata is not None:
         oracle["metadata"] = metadata
@@ -371,8 +395,15 @@ class Export:
     @property
     def scene(self):
 
+        textured = {}
+        if "scene_uv" in self.meta["arrays"]:
+            names = {v: k for k, v in WRAP_MODES.items()}
+            wraps = self["texture_wraps"]
+            textured = dict(uv=self["scene_uv"], face_texture=self["scene_face_texture"],
+                            textures=tuple(Texture(self[f"texture_{k}"], names[int(s)], names[int(t)])
+                                           for k, (s, t) in enumerate(wraps)))
         return Scene(self["scene_vertices"], self["scene_indices"], self["scene_normals"], self["scene_albedo"],
-                     self.parameters["scene"]["name"])
+                     self.parameters["scene"]["name"], **textured)
 
     @property
     def lights(self):

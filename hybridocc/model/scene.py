@@ -15,11 +15,15 @@ STL, OFF and GLB/glTF work, scene graphs included: every node's transform is app
 ``trimesh.Scene.dump``.  Normals are the file's own where it has them (as loaded by trimesh,
 renormalised); a mesh without them gets normals by ``crease_angle`` (:func:`load_scene`):
 flat by default (what the glTF 2.0 specification requires of clients for meshes without
-normals, and how Blender shades an imported mesh without custom normals).  Albedo is, in order of preference: vertex colours, the texture
-sampled at the vertices' UVs (``TextureVisuals.to_color``), the material's base/diffuse colour,
-else 0.8 grey.  Colours in files are taken as sRGB-encoded and converted to linear.
+normals, and how Blender shades an imported mesh without custom normals).  A mesh with a base-colour texture
+(glTF ``baseColorTexture``, MTL ``map_Kd``; :mod:`hybridocc.model.texture_files`) gets its
+factor as per-vertex albedo plus ``uv``, ``face_texture`` and ``textures``, sampled per pixel in
+the G-buffer (:mod:`hybridocc.stages.texture`, docs/spec.md "Textures").  Otherwise albedo is,
+in order of preference: vertex colours, the material's base/diffuse colour, else 0.8 grey;
+these colours in files are taken as sRGB-encoded and converted to linear.
 """
 import hashlib
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -29,8 +33,12 @@ import trimesh
 from ..colour import srgb_to_linear
 from .._validate import check_real
 from ..errors import InputFileError, SceneError
+from .texture import Texture
+from .texture_files import MeshTexture, file_texture_info, mesh_texture
 
 DEFAULT_ALBEDO = 0.8
+#: the largest |u|, |v| accepted (texel indices stay exact integers in float64)
+MAX_UV = 2.0 ** 20
 
 
 @dataclass(frozen=True, eq=False)
@@ -42,6 +50,9 @@ class Scene:
     normals: np.ndarray
     albedo: np.ndarray
     name: str = "scene"
+    uv: np.ndarray = None
+    face_texture: np.ndarray = None
+    textures: tuple = ()
 
     def __post_init__(self):
         v = np.ascontiguousarray(self.vertices, np.float32)
@@ -66,6 +77,36 @@ class Scene:
         for field, value in (("vertices", v), ("faces", f), ("normals", n), ("albedo", a)):
             value.setflags(write=False)
             object.__setattr__(self, field, value)
+        self._check_textures()
+
+    def _check_textures(self):
+        """``textures`` (a tuple of :class:`~hybridocc.model.texture.Texture`), ``uv`` (V, 2) float32
+        TEXCOORD_0 and ``face_texture`` (F,) int32 (-1 = untextured face) come together or not at all."""
+        textures = tuple(self.textures or ())
+        object.__setattr__(self, "textures", textures)
+        if not textures:
+            if self.uv is not None or self.face_texture is not None:
+                raise SceneError(f"scene {self.name!r}: uv and face_texture need textures")
+            return
+        if not all(isinstance(t, Texture) for t in textures):
+            raise SceneError(f"scene {self.name!r}: textures must be hybridocc Texture objects")
+        uv = np.ascontiguousarray(self.uv, np.float32) if self.uv is not None else None
+        if uv is None or uv.shape != (len(self.vertices), 2):
+            raise SceneError(f"scene {self.name!r}: uv must have shape ({len(self.vertices)}, 2), got "
+                             f"{None if uv is None else uv.shape}")
+        bad = ~np.isfinite(uv).all(axis=1)
+        if bad.any():
+            raise SceneError(f"scene {self.name!r}: {int(bad.sum())} texture coordinates (UVs) are NaN or Inf "
+                             f"(first: vertex {int(np.argmax(bad))})")
+        if (np.abs(uv) > MAX_UV).any():
+            raise SceneError(f"scene {self.name!r}: texture coordinates (UVs) must lie in [-{MAX_UV}, {MAX_UV}]")
+        ft = np.ascontiguousarray(self.face_texture, np.int32) if self.face_texture is not None else None
+        if ft is None or ft.shape != (len(self.faces),) or ft.min() < -1 or ft.max() >= len(textures):
+            raise SceneError(f"scene {self.name!r}: face_texture must be ({len(self.faces)},) indices in "
+                             f"[-1, {len(textures) - 1}]")
+        for field, value in (("uv", uv), ("face_texture", ft)):
+            value.setflags(write=False)
+            object.__setattr__(self, field, value)
 
     @property
     def bounds(self):
@@ -77,9 +118,11 @@ class Scene:
         return len(self.faces)
 
     def digest(self):
-        """SHA-256 over the little-endian bytes of vertices, faces, normals and albedo, in that order."""
+        """SHA-256 over the little-endian bytes of vertices, faces, normals and albedo, in that order
+        (a textured scene then adds uv, face_texture and every texture image)."""
         h = hashlib.sha256()
-        for array in (self.vertices, self.faces, self.normals, self.albedo):
+        extra = (self.uv, self.face_texture) + tuple(t.image for t in self.textures) if self.textures else ()
+        for array in (self.vertices, self.faces, self.normals, self.albedo) + extra:
             h.update(np.ascontiguousarray(array).astype(array.dtype.newbyteorder("<")).tobytes())
         return h.hexdigest()
 
@@ -92,7 +135,7 @@ class Scene:
         """The same topology and albedo with new vertex positions (and normals, else recomputed)."""
         if normals is None:
             normals = vertex_normals(vertices, self.faces)
-        return Scene(vertices, self.faces, normals, self.albedo, self.name)
+        return Scene(vertices, self.faces, normals, self.albedo, self.name, self.uv, self.face_texture, self.textures)
 
 
 def _as_vertex_array(values, count, what, name):
@@ -174,7 +217,15 @@ def load_scene(path, *, crease_angle=DEFAULT_CREASE_ANGLE):
         raise InputFileError(f"cannot read scene file {path}: {exc}") from None
     if not meshes:
         raise SceneError(f"scene file {path} contains no triangle mesh")
-    return concatenate_parts([_flatten_mesh(m, path, crease_angle) for m in meshes], name=path.stem)
+    info = file_texture_info(path)
+    textured = [mesh_texture(m, path, info) for m in meshes]
+    if info.unsupported:
+        warnings.warn(f"{path.name}: not honoured (base colour texture x factor only): {', '.join(sorted(info.unsupported))}",
+                      stacklevel=2)
+    if not any(t is not None for t in textured):
+        return concatenate_parts([_flatten_mesh(m, path, crease_angle) for m in meshes], name=path.stem)
+    parts = [_flatten_mesh(m, path, crease_angle, t) for m, t in zip(meshes, textured)]
+    return concatenate_textured_parts(parts, name=path.stem)
 
 
 def _placed_meshes(loaded):
@@ -192,14 +243,20 @@ def _placed_meshes(loaded):
     return meshes
 
 
-def _flatten_mesh(mesh, path, crease_angle=180.0):
+def _flatten_mesh(mesh, path, crease_angle=180.0, textured=None):
+    """(vertices, faces, normals, albedo) of one placed mesh; with ``textured`` (a
+    :class:`MeshTexture`) also its (V, 2) UVs and its Texture."""
     vertices = np.asarray(mesh.vertices, np.float64)
     faces = np.asarray(mesh.faces, np.int64)
     if not np.isfinite(vertices).all():
         raise SceneError(f"scene file {path}: NaN or Inf vertex coordinates")
-    albedo = _mesh_albedo(mesh, len(vertices))
+    if textured is None:
+        albedo = _mesh_albedo(mesh, len(vertices))
+    else:  # the base colour factor (linear, glTF) at every vertex; the texture multiplies it per pixel
+        albedo = np.tile(np.asarray(textured.factor, np.float32), (len(vertices), 1))
+        albedo = np.concatenate([albedo, textured.uv], axis=1)  # the UVs travel with the albedo
     if "vertex_normals" in mesh._cache and len(mesh.vertex_normals) == len(vertices):
-        return vertices, faces, normalize_or_up(mesh.vertex_normals), albedo  # the file's own normals
+        return _with_uv(vertices, faces, normalize_or_up(mesh.vertex_normals), albedo, textured)  # file normals
     if crease_angle == 0.0:  # flat: three vertices of its own per triangle
         corners = faces.reshape(-1)
         vertices, albedo = vertices[corners], albedo[corners]
@@ -214,7 +271,13 @@ def _flatten_mesh(mesh, path, crease_angle=180.0):
                                       return_inverse=True)
         albedo = albedo[first[inverse.reshape(-1)[len(vertices):]]]
         vertices, faces = new_vertices, np.asarray(split.faces, np.int64)
-    return vertices, faces, vertex_normals(vertices, faces), albedo
+    return _with_uv(vertices, faces, vertex_normals(vertices, faces), albedo, textured)
+
+
+def _with_uv(vertices, faces, normals, albedo, textured):
+    if textured is None:
+        return vertices, faces, normals, albedo
+    return vertices, faces, normals, albedo[:, :3], albedo[:, 3:5], textured.texture
 
 
 def _mesh_albedo(mesh, count):
@@ -224,11 +287,8 @@ def _mesh_albedo(mesh, count):
         if visual.kind == "vertex":
             rgb = np.asarray(visual.vertex_colors)[:, :3]
         elif visual.kind == "texture":
-            material = getattr(visual, "material", None)
-            if getattr(material, "image", None) is not None or getattr(material, "baseColorTexture", None) is not None:
-                rgb = np.asarray(visual.to_color().vertex_colors)[:, :3]
-            else:
-                rgb = np.asarray(material.main_color)[:3][None].repeat(count, axis=0)
+            material = getattr(visual, "material", None)  # textures: model/texture_files.py
+            rgb = np.asarray(material.main_color)[:3][None].repeat(count, axis=0)
     except Exception:  # a visual trimesh cannot resolve falls back to grey, as documented
         rgb = None
     if rgb is None or len(rgb) != count:
@@ -244,6 +304,20 @@ def concatenate_parts(parts, name):
     normals = np.concatenate([p[2] for p in parts])
     albedo = np.concatenate([p[3] for p in parts])
     return Scene(vertices, faces, normals, albedo, name)
+
+
+def concatenate_textured_parts(parts, name):
+    """Join 4-tuples (untextured) and 6-tuples (..., uv, Texture) into one textured Scene: the
+    textures in part order, untextured faces get ``face_texture`` -1 and UV (0, 0)."""
+    textures, uvs, face_texture = [], [], []
+    for part in parts:
+        uvs.append(part[4] if len(part) == 6 else np.zeros((len(part[0]), 2), np.float32))
+        face_texture.append(np.full(len(part[1]), len(textures) if len(part) == 6 else -1, np.int32))
+        if len(part) == 6:
+            textures.append(part[5])
+    base = concatenate_parts([p[:4] for p in parts], name)
+    return Scene(base.vertices, base.faces, base.normals, base.albedo, name, np.concatenate(uvs),
+                 np.concatenate(face_texture), tuple(textures))
 
 
 def mesh_part(mesh, albedo, *, crease_degrees=None):

@@ -10,6 +10,7 @@ from ..model.scene import DEFAULT_CREASE_ANGLE
 from ..pipeline import apply_overrides, resolve_lights, resolve_view, result_repr, stopwatch
 from ..stages.raster import FILL_RULES, rasterize
 from ..stages.shading import reconstruct_positions
+from ..stages.texture import textured_gbuffer
 from .lights_level import DEFAULT_RAY_BATCH, shade_lights_exact
 from .probe_level import STRATA_CELLS, shade_probe_exact
 from .raycast import RayCaster, surface_points
@@ -125,7 +126,7 @@ def render_truth(scene="default", probe=None, *, settings=None, camera=None, lig
     caster = caster or RayCaster(scene)
     lap("load")
     if gbuffer is None:
-        gbuffer = rasterize(scene, camera, fill_rule=settings.fill_rule)
+        gbuffer = textured_gbuffer(scene, rasterize(scene, camera, fill_rule=settings.fill_rule))[0]
     points = surface_points(scene, gbuffer, camera, ray_offset=settings.ray_offset)
     lap("gbuffer")
 
