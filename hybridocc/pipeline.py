@@ -34,6 +34,7 @@ from .stages.raster import FILL_RULES, rasterize
 from .stages.shading import shade_global
 from .stages.shadow import MAX_SHADOW_RESOLUTION, default_batch_size
 from .stages.ssao import MAX_SAMPLES, MAX_TILE, compute_ssao, filter_ao
+from .stages.supersample import reduce_buffers, supersample_camera, supersample_value
 from .stages.texture import textured_gbuffer
 
 #: bumped whenever any output bit of a given configuration changes (see CHANGELOG.md)
@@ -71,6 +72,9 @@ class RenderSettings:
         (:func:`~hybridocc.model.background.probe_background`); the other layers keep their bits
     probe_rotation : degrees the probe is turned about +Y before sampling (Mitsuba's envmap
         ``to_world`` sense, :class:`~hybridocc.model.probe.Probe`); 0 leaves every bit as before
+    supersample : K; every stage runs at K width x K height through the same frustum and each
+        layer is reduced to width x height (:mod:`hybridocc.stages.supersample`: float layers by
+        a float64 box filter, ``triangle_id`` from one sample); 1 leaves every bit as before
     """
 
     width: int = 640
@@ -90,6 +94,7 @@ class RenderSettings:
     probe_rotation: float = 0.0
     crease_angle: float = DEFAULT_CREASE_ANGLE
     background: bool = False
+    supersample: int = 1
 
     def __post_init__(self):
         check_image_size(self.width, self.height)
@@ -110,6 +115,7 @@ class RenderSettings:
         check_real("crease_angle", self.crease_angle, 0.0, 180.0)
         if not isinstance(self.background, (bool, np.bool_)):
             raise ParameterError(f"background must be True or False, got {self.background!r}")
+        supersample_value(self.supersample)
 
     def global_pass_options(self):
         """The keyword arguments of :func:`~hybridocc.stages.shading.shade_global` these settings define."""
@@ -313,7 +319,8 @@ def render(scene="default", probe=None, *, settings=None, camera=None, light_lis
     timings = {}
     lap = stopwatch(timings)
     scene, inputs, camera, settings = resolve_view(scene, camera, settings)
-    need, have = estimate_memory(settings, scene, camera), available_memory()
+    view = supersample_camera(camera, settings.supersample)  # the sample grid; camera when K = 1
+    need, have = estimate_memory(settings, scene, view), available_memory()
     if need > 0.8 * have:
         raise ResourceError(f"this render needs about {need / 2**30:.1f} GiB but only {have / 2**30:.1f} GiB "
                             "are available; lower the image size, shadow resolution or shadow batch size")
@@ -324,7 +331,7 @@ def render(scene="default", probe=None, *, settings=None, camera=None, light_lis
         raise ParameterError("background needs a probe to show; it cannot come from an explicit light list")
     lap("lights")
 
-    gbuffer = rasterize(scene, camera, fill_rule=settings.fill_rule)
+    gbuffer = rasterize(scene, view, fill_rule=settings.fill_rule)
     gbuffer, uv = textured_gbuffer(scene, gbuffer)
     lap("gbuffer")
     done = [0]
@@ -334,13 +341,13 @@ def render(scene="default", probe=None, *, settings=None, camera=None, light_lis
         if progress is not None:
             progress("shadow maps + global pass", done[0], len(lights))
 
-    global_pass = shade_global(scene, gbuffer, camera, lights, progress=on_batch, **settings.global_pass_options())
+    global_pass = shade_global(scene, gbuffer, view, lights, progress=on_batch, **settings.global_pass_options())
     lap("global")
     timings.update({f"global.{k}": v for k, v in global_pass.timings.items()})
     ssao_radius = settings.ssao_radius_for(scene)
-    ao_raw = compute_ssao(gbuffer.depth, camera, samples=settings.ssao_samples, radius=ssao_radius,
+    ao_raw = compute_ssao(gbuffer.depth, view, samples=settings.ssao_samples, radius=ssao_radius,
                           tile=settings.ssao_tile, seed=settings.seed)
-    ao = filter_ao(ao_raw, gbuffer.depth, camera, tile=settings.ssao_tile,
+    ao = filter_ao(ao_raw, gbuffer.depth, view, tile=settings.ssao_tile,
                    depth_tolerance=settings.ssao_depth_tolerance)
     lap("local")
     final = combine(global_pass.image, ao)
@@ -351,9 +358,12 @@ def render(scene="default", probe=None, *, settings=None, camera=None, light_lis
         "position": global_pass.position, "triangle_id": gbuffer.triangle_id,
     }
     if settings.background:
-        buffers["background"] = probe_background(probe, camera, gbuffer.triangle_id)
+        buffers["background"] = probe_background(probe, view, gbuffer.triangle_id)
     if uv is not None:
         buffers["uv"] = uv
+    if view is not camera:
+        buffers = reduce_buffers(buffers, settings.supersample)
+        lap("supersample")
     inputs["ssao_radius"] = ssao_radius
     return RenderResult(buffers, lights, camera, settings, timings, inputs, scene)
 

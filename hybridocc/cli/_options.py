@@ -74,6 +74,9 @@ def add_settings_options(parser, *, default_out="out/render"):
                         help="constant shadow bias in shadow-map texels (default: %(default)s)")
     parser.add_argument("--noise-radius", type=float, default=_DEFAULTS.noise_radius, metavar="T",
                         help="shadow lookup noise radius in texels, 0 disables the noise (default: %(default)s)")
+    parser.add_argument("--supersample", type=int, default=_DEFAULTS.supersample, metavar="K",
+                        help="K x K samples per pixel: every stage at K-times width and height, each layer reduced "
+                             "by a float64 box filter (triangle_id: one sample), 1..16 (default: %(default)s = off)")
     add_view_options(parser, default_out=default_out,
                      seed_help="seed of the noise texture, SSAO kernel and dither pattern")
     add_crease_option(parser)
@@ -129,4 +132,4 @@ def settings_from_args(args):
                           noise_radius=args.noise_radius, ssao_samples=args.ssao_samples,
                           ssao_radius=args.ssao_radius, seed=args.seed, probe_rotation=args.probe_rotation,
                           crease_angle=args.crease_angle, shadow_batch_size=args.shadow_batch_size,
-                          background=getattr(args, "background", False))
+                          background=getattr(args, "background", False), supersample=args.supersample)

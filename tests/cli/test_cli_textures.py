@@ -1,10 +1,11 @@
 """Textured scene files on the command line: the unsupported-map warning is one line; broken or
-missing textures and NaN UVs are one error line, exit 2, nothing written."""
+missing textures and NaN UVs are one error line, exit 2, nothing written.  And --supersample."""
 import numpy as np
 import pytest
 from PIL import Image
 
 from hybridocc.cli import main
+from hybridocc.io import read_exr
 
 ARGS = ["--width", "16", "--height", "12", "--lights", "2", "--shadow-res", "32", "--ssao-samples", "4"]
 
@@ -38,3 +39,16 @@ def test_bad_textures_are_one_line_exit_2_nothing_written(tmp_path, capsys, dama
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("hybridocc: error: ") and message in err[0]
     assert not (tmp_path / "out").exists()
+
+
+def test_supersample_option_is_recorded_and_replayed(tmp_path, capsys):
+    out = tmp_path / "ss"
+    assert main(["render", "plane", *ARGS, "--supersample", "2", "--out", str(out)]) == 0
+    manifest = (out / "manifest.json").read_text()
+    assert '"supersample": 2' in manifest
+    assert read_exr(out / "buffers.exr")["albedo"].shape == (12, 16, 3)
+    capsys.readouterr()
+    assert main(["render", "--verify", str(out / "manifest.json"), "--quiet"]) == 0
+    assert "10 of 10 buffers match" in capsys.readouterr().out
+    assert main(["render", "plane", *ARGS, "--supersample", "0", "--out", str(tmp_path / "bad")]) == 2
+    assert capsys.readouterr().err.strip().startswith("hybridocc: error: supersample")

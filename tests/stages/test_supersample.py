@@ -1,0 +1,68 @@
+"""Supersampling (docs/spec.md "Supersampling"): K = 1 is the plain render, the box filter is
+the mean of the K x K render, an edge pixel gets its coverage fraction."""
+import numpy as np
+import pytest
+
+import hybridocc as ho
+from hybridocc.errors import ParameterError
+from hybridocc.stages.supersample import box_filter, reduce_buffers
+
+from helpers import pixel_area_on_ground, same_array_bits, top_camera
+
+SMALL = dict(lights=4, shadow_resolution=64, ssao_samples=4)
+
+
+def test_k1_is_bit_identical():
+    cam = ho.Camera((2.0, 2.0, 3.0), (0.0, 0.3, 0.0), width=24, height=18)
+    plain = ho.render("default", camera=cam, **SMALL)
+    one = ho.render("default", camera=cam, supersample=1, **SMALL)
+    assert plain.buffers.keys() == one.buffers.keys()
+    assert all(same_array_bits(plain.buffers[k], one.buffers[k]) for k in plain.buffers)
+
+
+def test_box_filter_is_the_row_major_float64_mean():
+    rng = np.random.default_rng(1)
+    a = rng.random((6, 9, 3)).astype(np.float32) * 1e3
+    got = box_filter(a, 3)
+    expect = np.zeros((2, 3, 3))
+    for i in range(3):
+        for j in range(3):
+            expect += a[i::3, j::3].astype(np.float64)  # i then j ascending
+    assert same_array_bits(got, (expect * (1.0 / 9)).astype(np.float32))
+    assert box_filter(a[..., 0], 3).shape == (2, 3)
+    with pytest.raises(ParameterError):
+        box_filter(a, 4)
+    ids = np.arange(36, dtype=np.int32).reshape(6, 6)
+    assert reduce_buffers({"triangle_id": ids}, 2)["triangle_id"].tolist() == [[7, 9, 11], [19, 21, 23], [31, 33, 35]]
+
+
+def test_supersampled_render_is_the_reduced_large_render():
+    cam = ho.Camera((2.0, 2.0, 3.0), (0.0, 0.3, 0.0), width=12, height=9)
+    ss = ho.render("default", camera=cam, supersample=2, **SMALL)
+    big = ho.render("default", camera=cam.with_size(24, 18), **SMALL)
+    assert ss.camera.shape == (9, 12)
+    for name in ("final", "albedo", "depth", "ao"):
+        assert same_array_bits(ss.buffers[name], box_filter(big.buffers[name], 2))
+    assert same_array_bits(ss.buffers["triangle_id"], big.buffers["triangle_id"][1::2, 1::2])
+
+
+@pytest.mark.parametrize("k", [2, 4])
+def test_half_covered_edge_pixel_gets_its_coverage(k):
+    """A quad on the ground whose edge x = e runs down the middle of one pixel column of a
+    top-down camera: that column's albedo is 0.5 x the quad's albedo within 1 / K^2."""
+    size = 16
+    cam = top_camera(height=10.0, fov=40.0, size=size)
+    pixel = np.sqrt(pixel_area_on_ground(cam))  # world width of a pixel on y = 0
+    edge = 0.5 * pixel  # the middle of column size / 2
+    v = np.array([[-5, 0, -5], [edge, 0, -5], [edge, 0, 5], [-5, 0, 5]], np.float32)
+    scene = ho.Scene(v, [[0, 1, 2], [0, 2, 3]], np.tile([0.0, 1.0, 0.0], (4, 1)), np.full((4, 3), 0.8), "half")
+    out = ho.render(scene, camera=cam, supersample=k, **SMALL).buffers["albedo"][..., 0]
+    assert np.all(np.abs(out[:, : size // 2] - 0.8) < 1e-6)  # fully covered columns
+    assert np.all(out[:, size // 2 + 1:] == 0)  # empty columns
+    assert np.all(np.abs(out[:, size // 2] / 0.8 - 0.5) <= 1.0 / k**2)
+
+
+def test_bad_supersample_refused():
+    for bad in (0, 17, 2.0, True):
+        with pytest.raises(ParameterError):
+            ho.RenderSettings(supersample=bad)
