@@ -120,3 +120,12 @@ def test_data_tiles_renders_with_its_colours():
     ball = (result.buffers["triangle_id"] >= 0) & ~floor
     assert ball.any() and np.allclose(albedo[ball], srgb_to_linear(240 / 255.0), atol=1e-5)
     assert np.all(uv[~floor] == 0)
+
+
+def test_gltf_undecodable_embedded_texture_refused(tmp_path):
+    data = bytearray(quad_glb(tmp_path / "q.glb").read_bytes())
+    start = data.find(b"\x89PNG")
+    data[start:start + 8] = b"XXXXXXXX"  # the PNG signature destroyed
+    (tmp_path / "bad.glb").write_bytes(bytes(data))
+    with pytest.raises(InputFileError, match="baseColorTexture of material 'm' is missing or cannot be decoded"):
+        load_scene(tmp_path / "bad.glb")
