@@ -16,7 +16,8 @@ from ..pipeline import OUTPUT_FORMAT_VERSION
 from .manifest import library_versions, lights_manifest
 from .render import write_render
 
-__all__ = ["FRAME_DIR_FORMAT", "PREVIEW_NAME", "ANIMATION_MANIFEST_NAME", "PREVIEWS", "write_animation"]
+__all__ = ["FRAME_DIR_FORMAT", "PREVIEW_NAME", "ANIMATION_MANIFEST_NAME", "PREVIEWS", "MAX_PREVIEW_FRAMES",
+           "preview_step", "write_animation"]
 
 
 #: frame directory name of frame k (4 digits, more when k >= 10000)
@@ -30,6 +31,9 @@ ANIMATION_MANIFEST_NAME = "animation.json"
 
 
 PREVIEWS = ("gif", "none")
+#: most frames in preview.gif: a longer animation shows every k-th frame, k = ceil(n / this),
+#: so the GIF writer's memory (it holds its frames until it writes) does not grow with n
+MAX_PREVIEW_FRAMES = 120
 
 
 def _frame_seconds(timings):
@@ -125,7 +129,8 @@ def write_animation(results, out_dir, *, preview="gif", fps=None, exposure=None)
         "camera": camera.to_dict(),
         "lights": lights_manifest(result.lights),
         "preview": None if not preview else {
-            "file": PREVIEW_NAME, "exposure": float(exposure), "frame_duration_ms": _gif_delay_ms(fps)},
+            "file": PREVIEW_NAME, "exposure": float(exposure), "frame_step": preview_step(len(entries)),
+            "frame_duration_ms": _gif_delay_ms(fps / preview_step(len(entries)))},
         "frames": entries,
         "timings_s": {"frame_mean": round(float(np.mean(frame_times)), 6), "frame_min": min(frame_times),
                       "frame_max": max(frame_times)},
@@ -153,6 +158,11 @@ def _remove_old_frames(out_dir, keep):
             for file in os.listdir(path):
                 os.unlink(os.path.join(path, file))
             os.rmdir(path)
+
+
+def preview_step(count):
+    """Every how many frames the preview shows one: ``ceil(count / MAX_PREVIEW_FRAMES)``."""
+    return max(1, -(-count // MAX_PREVIEW_FRAMES))
 
 
 def _gif_delay_ms(fps):
@@ -196,8 +206,12 @@ def _write_gif(path, frames, fps):
     """The animated GIF of ``frames`` (an iterable of uint8 (H, W, 3)), through Pillow, as
     ``imageio.v3.imwrite(path, frames, extension=".gif", duration=..., loop=0)`` writes it --
     the same call, with the frames handed over one at a time.  Pillow's GIF writer keeps each
-    frame palettised (1 byte per pixel, cropped to what changed) until it writes the file."""
-    images = (Image.fromarray(frame) for frame in frames)
+    frame palettised (1 byte per pixel, cropped to what changed) until it writes the file, so
+    only every :func:`preview_step`-th frame goes in (at most MAX_PREVIEW_FRAMES), each shown
+    for that many frame times."""
+    step = preview_step(frames.count)
+    fps = fps / step
+    images = (Image.fromarray(frame) for k, frame in enumerate(frames) if k % step == 0)
     try:
         first = next(images)
         first.save(path, format="GIF", duration=_gif_delay_ms(fps), loop=0, save_all=True, append_images=images)

@@ -358,3 +358,23 @@ def test_a_mesh_sequence_frame_directory_verifies_like_a_standalone_render(tmp_p
     assert frame["inputs"]["scene"]["source"] == "t1.ply" and frame["inputs"]["scene"]["file_sha256"]
     report = verify_manifest(tmp_path / "out" / "frame_0001" / "manifest.json")
     assert report.ok, report.format()
+
+
+def test_a_long_preview_keeps_at_most_max_preview_frames(tmp_path):
+    """300 frames at 24 fps: every 3rd goes into the GIF (100 <= 120), each shown 3/24 s, so the
+    GIF writer never holds more than MAX_PREVIEW_FRAMES frames whatever the animation's length."""
+    from PIL import Image
+
+    from hybridocc.formats import animation as fa
+
+    spool = fa._PreviewSpool()
+    for k in range(300):
+        spool.append(np.full((8, 8, 3), k % 256, np.uint8))
+    with spool:
+        fa._write_gif(tmp_path / "p.gif", spool, 24.0)
+    assert fa.preview_step(300) == 3 and fa.preview_step(120) == 1 and fa.preview_step(121) == 2
+    with Image.open(tmp_path / "p.gif") as gif:
+        assert gif.n_frames == 100
+        assert gif.info["duration"] == 10 * round(100 * 3 / 24)  # whole centiseconds
+        gif.seek(1)
+        assert np.asarray(gif.convert("RGB"))[0, 0, 0] == 3  # the second GIF frame is frame 3
