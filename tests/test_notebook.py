@@ -8,6 +8,7 @@ against the ray-cast truth); a missing one fails the test -- only
 ``HYBRIDOCC_ALLOW_NO_EMBREE=1`` skips it explicitly.
 """
 import json
+import re
 import os
 import sys
 from pathlib import Path
@@ -52,9 +53,12 @@ def test_paper_figures_notebook_executes(tmp_path):
     code_cells = [c for c in nb.cells if c.cell_type == "code"]
     text = lambda cell: "".join(o.get("text", "") for o in cell.outputs if o.output_type == "stream")
     assert f"KERNEL-EXECUTABLE={sys.executable}" in text(code_cells[-1])
-    figure_cells = [c for c in code_cells if "show(" in c.source and "def show" not in c.source]
+    figure_cells = [c for c in code_cells if re.search(r"(?<![\w.])show\(", c.source) and "def show" not in c.source]
     assert len(figure_cells) == 7  # Figs. 2, 3, 6, 7, 8, 11, 12
     for cell in figure_cells:
         images = [o for o in cell.outputs if o.output_type == "display_data" and "image/png" in o.get("data", {})]
         assert images, f"no figure drawn by:\n{cell.source[:200]}"
         assert "rel. RMSE" in text(cell), "error figures must be printed beside the images"
+    (asset,) = [c for c in code_cells if "tiles.glb" in c.source]  # the real-asset render
+    assert any(o.output_type == "display_data" and "image/png" in o.get("data", {}) for o in asset.outputs)
+    assert "of the pixels covered" in text(asset)
