@@ -1,7 +1,6 @@
 """The directory of an animation: ``frame_KKKK/`` render directories, ``preview.gif`` and
 ``animation.json`` (docs/animation.md)."""
 import os
-import re
 import tempfile
 from dataclasses import asdict
 
@@ -13,21 +12,14 @@ from ..animation.model import DEFAULT_FPS, _check_fps
 from ..errors import InputFileError, ParameterError
 from ..io import atomic_output_dir, auto_exposure, buffer_digest, tonemap_srgb, write_json
 from ..pipeline import OUTPUT_FORMAT_VERSION
-from .manifest import library_versions, lights_manifest
+from .manifest import (ANIMATION_MANIFEST_NAME, FRAME_DIR_FORMAT, PREVIEW_NAME, claim_folder, library_versions,
+                       lights_manifest)
 from .render import write_render
 
 __all__ = ["FRAME_DIR_FORMAT", "PREVIEW_NAME", "ANIMATION_MANIFEST_NAME", "PREVIEWS", "MAX_PREVIEW_FRAMES",
            "preview_step", "write_animation"]
 
 
-#: frame directory name of frame k (4 digits, more when k >= 10000)
-FRAME_DIR_FORMAT = "frame_{:04d}"
-
-
-PREVIEW_NAME = "preview.gif"
-
-
-ANIMATION_MANIFEST_NAME = "animation.json"
 
 
 PREVIEWS = ("gif", "none")
@@ -140,24 +132,8 @@ def write_animation(results, out_dir, *, preview="gif", fps=None, exposure=None)
         if preview:
             _write_gif(staging.path(PREVIEW_NAME), previews, fps)
         write_json(staging.path(ANIMATION_MANIFEST_NAME), manifest)
-    _remove_old_frames(out_dir, used)
+    claim_folder(out_dir, used | {ANIMATION_MANIFEST_NAME} | ({PREVIEW_NAME} if preview else set()))
     return manifest
-
-
-_RENDER_FILES = {"buffers.exr", "final.png", "manifest.json"}
-
-
-def _remove_old_frames(out_dir, keep):
-    """Remove the frame folders of an earlier run that this run did not write: a folder is one
-    run's, whole.  Only folders named like frames that hold nothing but a render's files go."""
-    for name in os.listdir(out_dir):
-        path = os.path.join(out_dir, name)
-        if name in keep or not re.fullmatch(r"frame_[0-9]{4,}", name) or not os.path.isdir(path):
-            continue
-        if set(os.listdir(path)) <= _RENDER_FILES:
-            for file in os.listdir(path):
-                os.unlink(os.path.join(path, file))
-            os.rmdir(path)
 
 
 def preview_step(count):

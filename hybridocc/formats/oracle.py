@@ -46,7 +46,7 @@ from ..scenes import get_scene
 from ..stages.shading import noise_shifts, noise_texture
 from ..stages.shadow import FIT_MARGIN, ShadowFrames, fit_light_frames, light_basis, render_shadow_maps
 from ..stages.ssao import DEFAULT_BIAS_FRACTION, dither_rotations, filter_taps, ssao_kernel
-from .manifest import EXR_NAME, MANIFEST_NAME, library_versions
+from .manifest import EXR_NAME, MANIFEST_NAME, ORACLE_NAME, PNG_NAME, claim_folder, library_versions
 from .render import stage_render
 
 __all__ = ["FORMAT", "FORMAT_VERSION", "ORACLE_NAME", "export", "oracle_arrays", "default_shadow_map_indices",
@@ -55,7 +55,6 @@ __all__ = ["FORMAT", "FORMAT_VERSION", "ORACLE_NAME", "export", "oracle_arrays",
 FORMAT = "hybridocc-oracle"
 #: version of the export directory's layout (file names, arrays, oracle.json keys)
 FORMAT_VERSION = 1
-ORACLE_NAME = "oracle.json"
 OUTPUT_PREFIX = "output_"
 
 #: one-line description of every exported array, in the order they are written
@@ -337,6 +336,8 @@ def export(out_dir, scene="default", probe=None, *, settings=None, camera=None, 
             _write_bin(staging.path(f"{name}.bin"), array)
         stage_render(staging, result, exposure=exposure)
         write_json(staging.path(ORACLE_NAME), oracle)  # staged last: renamed last
+    claim_folder(out_dir, {EXR_NAME, PNG_NAME, MANIFEST_NAME, ORACLE_NAME}
+                 | {f"{name}.{ext}" for name in arrays for ext in ("npy", "bin")})
     return oracle
 
 

@@ -5,9 +5,9 @@ from pathlib import Path
 
 from ..io import (DEFAULT_EXPOSURE_EV, atomic_output_dir, preview_description, preview_srgb, read_exr, read_json,
                   write_exr, write_json, write_png)
-from ..errors import InputFileError, ParameterError
+from ..errors import ParameterError
 from ..pipeline import LAYERS, OPTIONAL_LAYERS, OUTPUT_FORMAT_VERSION, RenderResult
-from .manifest import EXR_NAME, MANIFEST_NAME, PNG_NAME, build_manifest
+from .manifest import EXR_NAME, MANIFEST_NAME, PNG_NAME, build_manifest, claim_folder
 
 __all__ = ["write_render", "read_render", "render_manifest", "stage_render"]
 
@@ -41,33 +41,8 @@ def write_render(result, out_dir, *, png=True, exposure=DEFAULT_EXPOSURE_EV):
         raise ParameterError(f"write_render needs a hybridocc.RenderResult, got {type(result).__name__}")
     with atomic_output_dir(out_dir) as staging:
         manifest = stage_render(staging, result, png=png, exposure=exposure)
-    remove_other_run(out_dir)
+    claim_folder(out_dir, (EXR_NAME, PNG_NAME, MANIFEST_NAME) if png else (EXR_NAME, MANIFEST_NAME))
     return manifest
-
-
-#: the index of an export (hybridocc/formats/oracle.py), named here to keep the layers apart
-_EXPORT_INDEX = "oracle.json"
-
-
-def remove_other_run(out_dir):
-    """A folder is one run's, whole: after a render is written into a folder that held an export,
-    the export's index and the arrays it lists go (the render replaced its buffers.exr,
-    final.png and manifest.json, so what stayed would describe another run)."""
-    index = os.path.join(os.fspath(out_dir), _EXPORT_INDEX)
-    if not os.path.isfile(index):
-        return
-    try:
-        arrays = read_json(index).get("arrays", {})
-        names = {entry[k] for entry in arrays.values() for k in ("npy", "bin") if isinstance(entry.get(k), str)}
-    except (InputFileError, AttributeError, TypeError):
-        names = set()
-    os.unlink(index)  # first: without it the folder no longer claims to be an export
-    for name in names:
-        if os.path.basename(name) == name:
-            try:
-                os.unlink(os.path.join(os.fspath(out_dir), name))
-            except FileNotFoundError:
-                pass
 
 
 def stage_render(staging, result, *, png=True, exposure=DEFAULT_EXPOSURE_EV):

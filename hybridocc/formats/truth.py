@@ -4,12 +4,12 @@ from ..io import (DEFAULT_EXPOSURE_EV, atomic_output_dir, preview_description, p
                   write_png)
 from ..pipeline import LAYERS, OUTPUT_FORMAT_VERSION
 from ..truth import EXTRA_LAYERS
-from .manifest import EXR_NAME, MANIFEST_NAME, PNG_NAME, build_manifest
+from .manifest import EXR_NAME, MANIFEST_NAME, PNG_NAME, TRUTH_EXTRA_NAME, build_manifest, claim_folder
 
 __all__ = ["EXTRA_EXR_NAME", "build_truth_manifest", "write_truth"]
 
 
-EXTRA_EXR_NAME = "truth_extra.exr"
+EXTRA_EXR_NAME = TRUTH_EXTRA_NAME
 
 
 def build_truth_manifest(result):
@@ -37,4 +37,5 @@ def write_truth(result, out_dir, *, png=True, exposure=DEFAULT_EXPOSURE_EV):
         if png:
             write_png(staging.path(PNG_NAME), preview_srgb(result.buffers["final"], exposure))
         write_json(staging.path(MANIFEST_NAME), manifest)
+    claim_folder(out_dir, {EXR_NAME, EXTRA_EXR_NAME, MANIFEST_NAME} | ({PNG_NAME} if png else set()))
     return manifest

@@ -38,3 +38,37 @@ def test_animate_into_a_folder_of_a_longer_run_keeps_only_this_runs_frames(tmp_p
     (tmp_path / "anim" / "notes.txt").write_text("mine")
     assert main(["animate", "tube", "--frames", "2", *TINY_ARGS, "--out", out]) == 0
     assert sorted(os.listdir(out)) == ["animation.json", "frame_0000", "frame_0001", "notes.txt", "preview.gif"]
+
+
+KINDS = {
+    "render": ["render", "sphere"],
+    "export": ["export", "sphere"],
+    "animate": ["animate", "tube", "--frames", "2"],
+    "truth": ["truth", "sphere", "--level", "lights", "--lights", "4", "--width", "24", "--height", "18", "--quiet"],
+}
+
+
+def _run(kind, out):
+    argv = KINDS[kind] + ([] if kind == "truth" else TINY_ARGS)
+    assert main(argv + ["--out", str(out)]) == 0
+
+
+@pytest.fixture(scope="module")
+def alone(tmp_path_factory):
+    """What each kind of run writes into a fresh folder (top-level names)."""
+    root = tmp_path_factory.mktemp("alone")
+    out = {}
+    for kind in KINDS:
+        _run(kind, root / kind)
+        out[kind] = sorted(os.listdir(root / kind))
+    return out
+
+
+@pytest.mark.parametrize("first, second", [(a, b) for a in KINDS for b in KINDS if a != b])
+def test_a_folder_holds_only_the_last_runs_files(first, second, alone, tmp_path):
+    """Any kind of run into a folder another kind wrote: afterwards the folder holds exactly what
+    the second run writes into an empty folder (a user's own file beside them stays)."""
+    _run(first, tmp_path / "run")
+    (tmp_path / "run" / "notes.txt").write_text("mine")
+    _run(second, tmp_path / "run")
+    assert sorted(os.listdir(tmp_path / "run")) == sorted(alone[second] + ["notes.txt"])
