@@ -12,7 +12,9 @@ DATA = Path(__file__).resolve().parents[3] / "data"
 SCENES = {
     "default": dict(scene="default", ssao_radius=0.94),
     "fins": dict(scene="fins", ssao_radius=0.42),
-    "courtyard": dict(scene=str(DATA / "courtyard.glb"), ssao_radius=0.6),
+    # smooth shared-vertex normals (crease 180; the file has none, and the default is flat since
+    # output format 4): normals that face away from the camera at silhouettes test face-camera
+    "courtyard": dict(scene=str(DATA / "courtyard.glb"), ssao_radius=0.6, crease_angle=180.0),
 }
 SIZES = {
     "96x72": dict(width=96, height=72, lights=16, shadow_resolution=128, ssao_samples=16),
