@@ -33,3 +33,21 @@ def window_matrix(width, height):
 def same_array_bits(a, b):
     """Same dtype, shape and bytes."""
     return a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes()
+
+
+def sphere_shadow_setup(theta_deg, radius=0.5, height=1.5):
+    """A sphere of ``radius`` floating ``height`` above an 8 x 8-cell ground, one unit light at
+    ``theta_deg`` from the vertical, seen straight down: ``(scene, light, camera, gbuffer,
+    ground-pixel mask, analytic shadow area pi r^2 / cos theta)``.  Asserts the premise: the
+    shadow lies clear of the sphere's silhouette seen from the camera, and inside the view."""
+    from hybridocc.scenes import sphere_scene
+
+    scene = sphere_scene(radius=radius, height=height, ground=8.0, ground_cells=8, subdivisions=5)
+    theta = np.radians(theta_deg)
+    light = ho.Lights.single((np.sin(theta), np.cos(theta), 0.0), 1.0)
+    cam = top_camera()
+    g = ho.rasterize(scene, cam)
+    on_ground = (g.triangle_id >= 0) & (g.triangle_id < 2 * 8 * 8)
+    assert height * np.tan(theta) - radius / np.cos(theta) > radius * cam.eye[1] / (cam.eye[1] - height - radius)
+    assert height * np.tan(theta) + radius / np.cos(theta) < cam.eye[1] * np.tan(np.radians(cam.fov_y) / 2)
+    return scene, light, cam, g, on_ground, np.pi * radius**2 / np.cos(theta)

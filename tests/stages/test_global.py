@@ -1,7 +1,7 @@
 """The global part: shadow maps, analytic shadow areas, energy, and invariance to batching."""
 import numba
 import numpy as np
-from helpers import pixel_area_on_ground, top_camera
+from helpers import pixel_area_on_ground, sphere_shadow_setup, top_camera
 import pytest
 
 from hybridocc.model.camera import Camera
@@ -13,26 +13,12 @@ from hybridocc.stages.shading import noise_shifts, noise_texture, shade_global
 from hybridocc.stages.shadow import fit_light_frames, light_basis, render_shadow_maps
 
 
-
-
-
-
 @pytest.mark.parametrize("theta_deg", [45.0, 55.0])
 def test_sphere_shadow_area_matches_the_analytic_ellipse(theta_deg):
-    radius, height = 0.5, 1.5
-    scene = sphere_scene(radius=radius, height=height, ground=8.0, ground_cells=8, subdivisions=5)
-    theta = np.radians(theta_deg)
-    light = Lights.single((np.sin(theta), np.cos(theta), 0.0), 1.0)
-    cam = top_camera()
-    g = rasterize(scene, cam)
-    on_ground = (g.triangle_id >= 0) & (g.triangle_id < 2 * 8 * 8)
-    # the shadow must lie clear of the sphere's silhouette seen from the camera, and inside the view
-    assert height * np.tan(theta) - radius / np.cos(theta) > radius * cam.eye[1] / (cam.eye[1] - height - radius)
-    assert height * np.tan(theta) + radius / np.cos(theta) < cam.eye[1] * np.tan(np.radians(cam.fov_y) / 2)
+    scene, light, cam, g, on_ground, expected = sphere_shadow_setup(theta_deg)
     for noise in (0.0, 1.5):
         result = shade_global(scene, g, cam, light, shadow_resolution=1024, noise_radius=noise)
         shadow_area = ((1.0 - result.visibility[on_ground]).sum()) * pixel_area_on_ground(cam)
-        expected = np.pi * radius**2 / np.cos(theta)
         assert shadow_area == pytest.approx(expected, rel=0.03)
 
 

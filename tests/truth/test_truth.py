@@ -11,7 +11,7 @@ import subprocess
 import sys
 
 import numpy as np
-from helpers import pixel_area_on_ground, top_camera
+from helpers import pixel_area_on_ground, sphere_shadow_setup, top_camera
 
 import hybridocc as ho
 import pytest
@@ -21,7 +21,7 @@ from hybridocc.cli import main as cli_main
 from hybridocc.model.camera import Camera, frame_bounds
 from hybridocc.errors import HybridoccError, ParameterError
 from hybridocc.io import buffer_digest, read_exr
-from hybridocc.model.lights import Lights, sample_probe
+from hybridocc.model.lights import sample_probe
 from hybridocc.pipeline import LAYERS
 from hybridocc.model.probe import default_probe, uniform_probe
 from hybridocc.stages.raster import rasterize
@@ -40,30 +40,17 @@ from hybridocc import truth  # noqa: E402
 from hybridocc.scenes.study import fins_scene  # noqa: E402
 
 
-
-
-
-
 def oblique_camera(width=96, height=72):
     return Camera((2.0, 3.0, 4.0), (0.0, 0.5, 0.0), fov_y=45.0, near=1.0, far=10.0, width=width, height=height)
 
 
 @pytest.mark.parametrize("theta_deg", [45.0, 55.0])
 def test_exact_shadow_of_a_sphere_is_the_analytic_ellipse(theta_deg):
-    radius, height = 0.5, 1.5
-    scene = sphere_scene(radius=radius, height=height, ground=8.0, ground_cells=8, subdivisions=5)
-    theta = np.radians(theta_deg)
-    light = Lights.single((np.sin(theta), np.cos(theta), 0.0), 1.0)
-    cam = top_camera()
-    g = rasterize(scene, cam)
-    on_ground = (g.triangle_id >= 0) & (g.triangle_id < 2 * 8 * 8)
-    # the shadow lies clear of the sphere's silhouette seen from the camera, and inside the view
-    assert height * np.tan(theta) - radius / np.cos(theta) > radius * cam.eye[1] / (cam.eye[1] - height - radius)
-    assert height * np.tan(theta) + radius / np.cos(theta) < cam.eye[1] * np.tan(np.radians(cam.fov_y) / 2)
+    scene, light, cam, g, on_ground, expected = sphere_shadow_setup(theta_deg)
     out = truth.shade_lights_exact(scene, g, cam, light)
     assert set(np.unique(out["visibility"][on_ground])) == {0.0, 1.0}  # exact: no partial shadow
     shadow_area = (1.0 - out["visibility"][on_ground]).sum() * pixel_area_on_ground(cam)
-    assert shadow_area == pytest.approx(np.pi * radius**2 / np.cos(theta), rel=0.01)
+    assert shadow_area == pytest.approx(expected, rel=0.01)
 
 
 def test_global_pass_approaches_the_exact_visibility_as_the_shadow_maps_grow():
