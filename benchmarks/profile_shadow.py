@@ -55,6 +55,7 @@ def shadow_phases(lights, resolution, repeats):
     K.drawable_triangles(scene.vertices, scene.faces)  # compile or load from the cache
     start = time.perf_counter()
     tri = K.drawable_triangles(scene.vertices, scene.faces)
+    columns = K.vertex_columns(scene.vertices)
     per_frame = time.perf_counter() - start
     phases = {"transform": K.PHASE_TRANSFORM, "span": K.PHASE_SPAN, "set-up": K.PHASE_SETUP,
               "coverage": K.PHASE_COVERAGE, "full": K.PHASE_FULL}
@@ -67,7 +68,7 @@ def shadow_phases(lights, resolution, repeats):
             elapsed = cpu = 0.0
             for m in matrices:
                 start, start_cpu = time.perf_counter(), cpu_seconds()
-                K.draw_depth_maps(scene.vertices, tri, m, K.round_robin(len(m)), K.FILL_TOP_LEFT, maps[:len(m)], phase,
+                K.draw_depth_maps(columns, tri, m, np.arange(len(m)), K.worker_count(len(m)), K.FILL_TOP_LEFT, maps[:len(m)], phase,
                                   checks[:len(m)])
                 elapsed += time.perf_counter() - start
                 cpu += cpu_seconds() - start_cpu

@@ -191,25 +191,41 @@ def drawable_triangles(vertices, faces):
     return tri
 
 
+#: the shadow-map rows drawn as one vector of this many texels (:func:`draw_depth_map`)
+VECTOR_LANES = 8
+#: snapped |X|, |Y| up to this (2^24, i.e. 65536 texels) keep every edge function of a texel
+#: centre in a map (R <= 8192) below 2^51, so float64 evaluates it exactly
+FLOAT_EXACT_SNAP = 2.0 ** 24 / SUBPIXELS
+
+
+def vertex_columns(vertices):
+    """(3, V) float64 x, y and z rows of vertices (V, 3): what :func:`light_vertices` reads
+    (one contiguous row per coordinate, so its loop vectorises), made once per frame."""
+    return np.ascontiguousarray(np.asarray(vertices, np.float32).T, np.float64)
+
+
 @ngjit
-def light_vertices(vertices, matrices, b, limit, xy, sz):
-    """Transform and snap every vertex for light b: xy (V, 2) int32 snapped texel position
-    (|X|, |Y| <= 256 x 64 x 8192 = 2^27 fit in int32), sz (V,) float64 depth.  A vertex outside
-    the guard |x|, |y| <= limit (or NaN) gets X = INVALID_SNAP; returns whether all are inside."""
+def light_vertices(columns, matrices, b, limit, sx, sy, sz):
+    """Transform and snap every vertex for light b: sx, sy (V,) int32 snapped texel position
+    (|X|, |Y| <= 256 x 64 x 8192 = 2^27 fit in int32), sz (V,) float64 depth; columns (3, V)
+    from :func:`vertex_columns`.  A vertex outside the guard |x|, |y| <= limit (or NaN) gets
+    X = INVALID_SNAP.  Returns (all inside the guard, all within FLOAT_EXACT_SNAP)."""
     m00, m01, m02, m03 = matrices[b, 0, 0], matrices[b, 0, 1], matrices[b, 0, 2], matrices[b, 0, 3]
     m10, m11, m12, m13 = matrices[b, 1, 0], matrices[b, 1, 1], matrices[b, 1, 2], matrices[b, 1, 3]
     m20, m21, m22, m23 = matrices[b, 2, 0], matrices[b, 2, 1], matrices[b, 2, 2], matrices[b, 2, 3]
-    all_valid = True
-    for i in range(vertices.shape[0]):  # snap once per vertex: shared edges stay identical
-        x, y, z = np.float64(vertices[i, 0]), np.float64(vertices[i, 1]), np.float64(vertices[i, 2])
+    outside = far = False
+    for i in range(columns.shape[1]):  # snap once per vertex: shared edges stay identical
+        x, y, z = columns[0, i], columns[1, i], columns[2, i]
         tx = affine(m00, m01, m02, m03, x, y, z)
         ty = affine(m10, m11, m12, m13, x, y, z)
         sz[i] = affine(m20, m21, m22, m23, x, y, z)
         ok = (abs(tx) <= limit) & (abs(ty) <= limit)  # False for nan too
-        all_valid &= ok
-        xy[i, 0] = np.int32(snap(tx)) if ok else INVALID_SNAP
-        xy[i, 1] = np.int32(snap(ty)) if ok else 0
-    return all_valid
+        outside |= ~ok
+        far |= (abs(tx) > FLOAT_EXACT_SNAP) | (abs(ty) > FLOAT_EXACT_SNAP)
+        # clamped first, so that no out-of-range float is converted; the select then decides
+        sx[i] = np.int32(snap(min(max(tx, -limit), limit))) if ok else INVALID_SNAP
+        sy[i] = np.int32(snap(min(max(ty, -limit), limit))) if ok else 0
+    return not outside, not far
 
 
 #: how far :func:`draw_depth_map` goes (the benchmark's phase profile stops it early)
@@ -221,25 +237,37 @@ PHASE_FULL = 4  # + depth computed and written: the real thing
 
 
 @nb.njit(inline="always", **JIT_OPTIONS)
-def draw_depth_map(tri, xy, sz, all_valid, fill_rule, depth, phase):
+def draw_depth_map(tri, sx, sy, sz, all_valid, exact, fill_rule, depth, phase):
     """Draw the triangles tri (T, 3) (canonical corners) of one light into depth (R, R), given
     its snapped vertices (:func:`light_vertices`); ``phase`` < PHASE_FULL stops each triangle
     after that phase and returns a checksum instead (for the profile only).
 
-    Coverage is the exact test of section 5 with one branch per texel instead of three: a
-    centre is inside when no ``E_k - bias_k`` is negative, i.e. when the sign bit of
-    ``(E_0 - bias_0) | (E_1 - bias_1) | (E_2 - bias_2)`` is clear.  The triangle loop
-    is written out here (no call, no array argument per triangle: this loop is the hot spot
-    of a frame).  Wide boxes (long slivers seen by grazing lights) are walked per row only on
-    the columns that :func:`span_bound` leaves; the same exact test decides every texel.
+    Every box at most VECTOR_LANES wide (about 98 % of them) is drawn row by row as one
+    vector of texel centres: the window of VECTOR_LANES columns that holds the box (shifted
+    left at the map's right border; centres outside the box are outside the triangle, so the
+    test rejects them) is tested and depth-written without a branch.  There the edge
+    functions are evaluated in float64, which is exact when ``exact`` (all |X|, |Y| <=
+    FLOAT_EXACT_SNAP; always, for fitted frames): then every value is an integer below
+    2^51, and the float64 values are those section 6 converts.  Other boxes (and every box of
+    a light that is not ``exact``) test each texel in int64 with one branch: a centre is
+    inside when the sign bit of ``(E_0 - bias_0) | (E_1 - bias_1) | (E_2 - bias_2)`` is clear;
+    wide boxes (long slivers seen by grazing lights) only on the columns :func:`span_bound`
+    leaves.  The triangle loop is written out here (no call, no array argument per triangle:
+    this loop is the hot spot of a frame).
     """
-    last_row, last_col = depth.shape[0] - 1, depth.shape[1] - 1
+    r_map = depth.shape[1]
+    last_row, last_col = depth.shape[0] - 1, r_map - 1
+    flat = depth.reshape(-1)
+    # a trip count known only at run time: LLVM's loop vectoriser then turns the lane loop into
+    # one vector (a constant 8 would be unrolled into scalar code, Numba leaves the SLP
+    # vectoriser off); maps narrower than 8 texels use one window of their whole width
+    lanes = min(VECTOR_LANES, r_map)
     check = np.int64(0)
     for t in range(tri.shape[0]):
         c0, c1, c2 = tri[t, 0], tri[t, 1], tri[t, 2]
-        x0, y0 = np.int64(xy[c0, 0]), np.int64(xy[c0, 1])
-        x1, y1 = np.int64(xy[c1, 0]), np.int64(xy[c1, 1])
-        x2, y2 = np.int64(xy[c2, 0]), np.int64(xy[c2, 1])
+        x0, y0 = np.int64(sx[c0]), np.int64(sy[c0])
+        x1, y1 = np.int64(sx[c1]), np.int64(sy[c1])
+        x2, y2 = np.int64(sx[c2]), np.int64(sy[c2])
         if not all_valid and (x0 == INVALID_SNAP or x1 == INVALID_SNAP or x2 == INVALID_SNAP):
             continue
         col0, col1 = pixel_span(min(x0, x1, x2), max(x0, x1, x2), 0, last_col)
@@ -260,7 +288,9 @@ def draw_depth_map(tri, xy, sz, all_valid, fill_rule, depth, phase):
         y1, y2 = (y2, y1) if neg else (y1, y2)
         z1, z2 = (z2, z1) if neg else (z1, z2)
         area = -area if neg else area
-        cx = np.int64(col0) * SUBPIXELS + HALF_PIXEL  # first texel centre, fixed point
+        vector = exact & (col1 - col0 < lanes)
+        first = min(col0, r_map - lanes) if vector else col0  # the window's first column
+        cx = np.int64(first) * SUBPIXELS + HALF_PIXEL  # first texel centre, fixed point
         cy = np.int64(row0) * SUBPIXELS + HALF_PIXEL
         a0, b0, r0, o0 = edge_setup(x1, y1, x2, y2, cx, cy, fill_rule)  # opposite corner 0
         a1, b1, r1, o1 = edge_setup(x2, y2, x0, y0, cx, cy, fill_rule)
@@ -270,7 +300,29 @@ def draw_depth_map(tri, xy, sz, all_valid, fill_rule, depth, phase):
         if phase == PHASE_SETUP:
             check += (r0 + r1 + r2) + np.int64(s0 + s1 + s2)
             continue
-        if col1 - col0 < SPAN_MIN_WIDTH:  # narrow: test every texel of the box
+        if vector:
+            fa0, fa1, fa2 = np.float64(a0), np.float64(a1), np.float64(a2)
+            fo0, fo1, fo2 = np.float64(o0), np.float64(o1), np.float64(o2)
+            base = np.uint64(row0 * r_map + first)  # unsigned: no negative-index wrap per lane
+            for row in range(row0, row1 + 1):
+                f0, f1, f2 = np.float64(r0), np.float64(r1), np.float64(r2)
+                if phase == PHASE_COVERAGE:
+                    for j in range(lanes):
+                        fj = np.float64(j)
+                        check += (f0 + fa0 * fj >= fo0) & (f1 + fa1 * fj >= fo1) & (f2 + fa2 * fj >= fo2)
+                else:
+                    for j in range(lanes):
+                        fj = np.float64(j)
+                        v0, v1, v2 = f0 + fa0 * fj, f1 + fa1 * fj, f2 + fa2 * fj  # E_k, exact
+                        z = np.float32((v0 * s0 + v1 * s1) + v2 * s2)  # depth_at's rounding
+                        k = base + np.uint64(j)
+                        old = flat[k]
+                        flat[k] = z if (v0 >= fo0) & (v1 >= fo1) & (v2 >= fo2) & (z < old) else old
+                base += np.uint64(r_map)
+                r0 += b0
+                r1 += b1
+                r2 += b2
+        elif col1 - col0 < SPAN_MIN_WIDTH:  # narrow: test every texel of the box
             for row in range(row0, row1 + 1):
                 v0, v1, v2 = r0, r1, r2
                 for col in range(col0, col1 + 1):
@@ -315,35 +367,37 @@ def draw_depth_map(tri, xy, sz, all_valid, fill_rule, depth, phase):
     return check
 
 
-def round_robin(n):
-    """The light order for :func:`draw_depth_maps`: prange hands each thread one contiguous
-    run of iterations, so iteration k draws light order[k], dealing the lights out round-robin
-    (thread t gets t, t + T, t + 2T, ...) and sharing runs of costly (grazing) lights between
-    the threads.  No bit depends on it."""
-    threads = max(1, min(nb.get_num_threads(), n))
-    return np.concatenate([np.arange(t, n, threads) for t in range(threads)]).astype(np.int64) if n else \
-        np.empty(0, np.int64)
+def worker_count(n):
+    """How many workers :func:`draw_depth_maps` deals n lights to: one per Numba thread (at
+    most n, at least 1).  No bit depends on it."""
+    return max(1, min(nb.get_num_threads(), n))
 
 
 @ngjit_parallel
-def draw_depth_maps(vertices, tri, matrices, order, fill_rule, maps, phase, checks):
-    """Orthographic depth maps of the drawable triangles tri (:func:`drawable_triangles`), one
-    per light, lights in parallel in the order ``order`` (:func:`round_robin`; each map drawn
-    serially); see :func:`rasterize_depth_maps`.  Each thread clears its map to 1 just before
-    drawing it (while it is in that core's cache), so maps may arrive uninitialised.  checks
-    (B,) int64 receives the per-map checksum of a profile phase (0 for PHASE_FULL)."""
-    nv = vertices.shape[0]
+def draw_depth_maps(columns, tri, matrices, order, workers, fill_rule, maps, phase, checks):
+    """Orthographic depth maps of the drawable triangles tri (:func:`drawable_triangles`) of
+    the vertices columns (3, V) (:func:`vertex_columns`), one per light; see
+    :func:`rasterize_depth_maps`.  Worker w (one per thread, :func:`worker_count`) draws the
+    lights order[w], order[w + workers], ... in turn, each map serially: dealt out round-robin,
+    so that runs of costly (grazing) lights are shared, into its own set of snapped vertices
+    (allocated once per call: allocating them per light made the threads queue for the
+    allocator and its page faults).  Each worker clears its map to 1 just before drawing it
+    (while it is in that core's cache), so maps may arrive uninitialised.  checks (B,) int64
+    receives the per-map checksum of a profile phase (0 for PHASE_FULL)."""
+    nv = columns.shape[1]
     limit = GUARD_BAND * maps.shape[1]
-    for k in prange(order.shape[0]):
-        b = order[k]
-        maps[b] = 1.0
-        xy = np.empty((nv, 2), np.int32)
-        sz = np.empty(nv)
-        all_valid = light_vertices(vertices, matrices, b, limit, xy, sz)
-        if phase == PHASE_TRANSFORM:
-            checks[b] = all_valid
-        else:
-            checks[b] = draw_depth_map(tri, xy, sz, all_valid, fill_rule, maps[b], phase)
+    snapped = np.empty((workers, 2, nv), np.int32)
+    depths = np.empty((workers, nv))
+    for w in prange(workers):
+        sx, sy, sz = snapped[w, 0], snapped[w, 1], depths[w]
+        for k in range(w, order.shape[0], workers):
+            b = order[k]
+            maps[b] = 1.0
+            all_valid, exact = light_vertices(columns, matrices, b, limit, sx, sy, sz)
+            if phase == PHASE_TRANSFORM:
+                checks[b] = all_valid
+            else:
+                checks[b] = draw_depth_map(tri, sx, sy, sz, all_valid, exact, fill_rule, maps[b], phase)
 
 
 def rasterize_depth_maps(vertices, faces, matrices, fill_rule, maps):
@@ -353,12 +407,13 @@ def rasterize_depth_maps(vertices, faces, matrices, fill_rule, maps):
     (x_texel, y_texel, depth); maps (B, R, R) float32, cleared to 1 by the kernel.  No clipping:
     a triangle with a corner outside |x|, |y| <= 64 R (never, for frames fitted to the scene)
     is dropped, which keeps every edge function inside int64.  (Callers drawing several
-    batches of one scene call :func:`drawable_triangles` once and :func:`draw_depth_maps`
-    per batch.)
+    batches of one scene call :func:`drawable_triangles` and :func:`vertex_columns` once and
+    :func:`draw_depth_maps` per batch.)
     """
     checks = np.empty(maps.shape[0], np.int64)
-    draw_depth_maps(vertices, drawable_triangles(vertices, faces), matrices, round_robin(maps.shape[0]), fill_rule,
-                    maps, PHASE_FULL, checks)
+    n = maps.shape[0]
+    draw_depth_maps(vertex_columns(vertices), drawable_triangles(vertices, faces), matrices, np.arange(n),
+                    worker_count(n), fill_rule, maps, PHASE_FULL, checks)
 
 
 # --------------------------------------------------------------------------- G-buffer

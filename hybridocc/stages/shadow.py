@@ -122,17 +122,23 @@ def render_shadow_maps(scene, frames, indices=None, *, fill_rule="top-left"):
     indices = np.arange(len(frames)) if indices is None else np.asarray(indices, np.int64)
     if indices.size and (indices.min() < 0 or indices.max() >= len(frames)):
         raise ParameterError(f"shadow-map indices must lie in [0, {len(frames) - 1}]")
-    return _draw(scene, K.drawable_triangles(scene.vertices, scene.faces), frames, indices, fill_rule_code(fill_rule))
+    return _draw(_frame_geometry(scene), frames, indices, fill_rule_code(fill_rule))
 
 
-def _draw(scene, triangles, frames, indices, fill_code, maps=None):
-    """The maps of lights ``indices`` from the scene's drawable triangles (computed once per
-    frame), drawn into ``maps`` (B, R, R) float32 (a new array when None; the kernel clears it)."""
+def _frame_geometry(scene):
+    """What every light of a frame shares: the vertex columns and the drawable triangles."""
+    return K.vertex_columns(scene.vertices), K.drawable_triangles(scene.vertices, scene.faces)
+
+
+def _draw(geometry, frames, indices, fill_code, maps=None):
+    """The maps of lights ``indices`` from the frame's geometry (:func:`_frame_geometry`),
+    drawn into ``maps`` (B, R, R) float32 (a new array when None; the kernel clears it)."""
     r = frames.resolution
     maps = np.empty((len(indices), r, r), np.float32) if maps is None else maps
     checks = np.empty(len(indices), np.int64)
-    K.draw_depth_maps(scene.vertices, triangles, np.ascontiguousarray(frames.matrices[indices]),
-                      K.round_robin(len(indices)), fill_code, maps, K.PHASE_FULL, checks)
+    columns, triangles = geometry
+    K.draw_depth_maps(columns, triangles, np.ascontiguousarray(frames.matrices[indices]),
+                      np.arange(len(indices)), K.worker_count(len(indices)), fill_code, maps, K.PHASE_FULL, checks)
     return maps
 
 
@@ -144,10 +150,10 @@ def iter_shadow_batches(scene, frames, batch_size, *, fill_rule="top-left", reus
     if int(batch_size) != batch_size or batch_size < 1:
         raise ParameterError(f"shadow batch size must be a positive integer, got {batch_size}")
     fill_code = fill_rule_code(fill_rule)
-    triangles = K.drawable_triangles(scene.vertices, scene.faces)  # shared by every batch
+    geometry = _frame_geometry(scene)  # shared by every batch
     r = frames.resolution
     buffer = np.empty((min(int(batch_size), len(frames)), r, r), np.float32) if reuse else None
     for start in range(0, len(frames), int(batch_size)):
         stop = min(start + int(batch_size), len(frames))
         maps = None if buffer is None else buffer[:stop - start]
-        yield start, _draw(scene, triangles, frames, np.arange(start, stop), fill_code, maps)
+        yield start, _draw(geometry, frames, np.arange(start, stop), fill_code, maps)

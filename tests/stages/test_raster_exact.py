@@ -353,7 +353,7 @@ def test_coverage_agrees_with_exact_rational_clipping_many(scene):
 
 @st.composite
 def shadow_case(draw):
-    r = draw(st.sampled_from([8, 16, 31]))
+    r = draw(st.sampled_from([5, 8, 16, 31]))  # 5: narrower than one vector of lanes
     n = draw(st.integers(1, 6))
     # corners within the map, mostly; a few beyond the 64 R guard (dropped)
     coord = st.floats(-0.3 * r, 1.3 * r)
@@ -379,12 +379,27 @@ def shadow_case(draw):
 @given(shadow_case(), st.sampled_from([ref.TOP_LEFT, ref.BOTTOM_RIGHT]))
 def test_shadow_maps_match_the_reference_bit_for_bit(case, fill_rule):
     vertices, faces, matrix, r = case
-    maps = np.ones((2, r, r), np.float32)
-    K.rasterize_depth_maps(vertices, faces.astype(np.int32), np.ascontiguousarray([matrix, matrix]),
-                           FILL_CODES[fill_rule], maps)
     expected = ref.shadow_map(vertices, faces, matrix, r, fill_rule)
-    np.testing.assert_array_equal(maps[0].view(np.uint32), expected.view(np.uint32))
-    np.testing.assert_array_equal(maps[1], maps[0])
+    # an unused vertex beyond FLOAT_EXACT_SNAP sends the light down the int64-only path; without
+    # it, boxes up to VECTOR_LANES wide take the float64 vector path: both must give these bits
+    far = (K.FLOAT_EXACT_SNAP * 1.5) * matrix[0, :3]  # x_texel = 1.5 FLOAT_EXACT_SNAP
+    for v in (vertices, np.vstack([vertices, far[None]]).astype(np.float32)):
+        maps = np.ones((2, r, r), np.float32)
+        K.rasterize_depth_maps(v, faces.astype(np.int32), np.ascontiguousarray([matrix, matrix]),
+                               FILL_CODES[fill_rule], maps)
+        np.testing.assert_array_equal(maps[0].view(np.uint32), expected.view(np.uint32))
+        np.testing.assert_array_equal(maps[1], maps[0])
+
+
+def test_a_vertex_beyond_the_float_exact_range_turns_the_vector_path_off():
+    columns = K.vertex_columns(np.array([[1.0, 2.0, 0.5], [K.FLOAT_EXACT_SNAP, -3.0, 0.5]], np.float32))
+    matrix = np.hstack([np.eye(3), np.zeros((3, 1))])[None]
+    sx, sy, sz = np.empty(2, np.int32), np.empty(2, np.int32), np.empty(2)
+    limit = K.GUARD_BAND * 2048
+    assert K.light_vertices(columns, matrix, 0, limit, sx, sy, sz) == (True, True)  # on the bound: exact
+    columns[0, 1] = np.nextafter(K.FLOAT_EXACT_SNAP, np.inf)
+    assert K.light_vertices(columns, matrix, 0, limit, sx, sy, sz) == (True, False)
+    assert (sx[0], sy[0], sz[0]) == (256, 512, 0.5)  # rint(256 x), rint(256 y), the depth
 
 
 def test_shadow_map_triangle_beyond_the_guard_is_dropped():

@@ -43,17 +43,19 @@ def test_reused_batch_buffer_gives_the_maps_of_fresh_ones(setup):
     np.testing.assert_array_equal(fresh.view(np.uint32), render_shadow_maps(scene, frames).view(np.uint32))
 
 
-def test_any_light_order_fills_each_light_s_own_map(setup):
+def test_any_light_order_and_worker_count_fill_each_light_s_own_map(setup):
     scene, frames = setup
     tri = K.drawable_triangles(scene.vertices, scene.faces)
     n = len(frames)
-    maps = np.full((n, frames.resolution, frames.resolution), np.nan, np.float32)  # the kernel clears
-    checks = np.empty(n, np.int64)
-    K.draw_depth_maps(scene.vertices, tri, np.ascontiguousarray(frames.matrices), np.arange(n)[::-1].copy(),
-                      K.FILL_TOP_LEFT, maps, K.PHASE_FULL, checks)
-    np.testing.assert_array_equal(maps.view(np.uint32), render_shadow_maps(scene, frames).view(np.uint32))
+    expected = render_shadow_maps(scene, frames).view(np.uint32)
+    for workers in (1, 2, 3, n, n + 2):  # more workers than lights: the extra ones draw nothing
+        maps = np.full((n, frames.resolution, frames.resolution), np.nan, np.float32)  # the kernel clears
+        checks = np.empty(n, np.int64)
+        K.draw_depth_maps(K.vertex_columns(scene.vertices), tri, np.ascontiguousarray(frames.matrices),
+                          np.arange(n)[::-1].copy(), workers, K.FILL_TOP_LEFT, maps, K.PHASE_FULL, checks)
+        np.testing.assert_array_equal(maps.view(np.uint32), expected)
 
 
-def test_round_robin_is_a_permutation():
-    for n in (0, 1, 2, 5, 32):
-        assert sorted(K.round_robin(n).tolist()) == list(range(n))
+def test_worker_count_is_one_per_thread_at_most_one_per_light():
+    assert K.worker_count(0) == 1 and K.worker_count(1) == 1
+    assert K.worker_count(1000) == numba.get_num_threads()
