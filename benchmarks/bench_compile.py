@@ -1,6 +1,9 @@
 """Cold JIT compile and a warm second process: wall time of a fresh interpreter rendering the
 default frame (128 lights, 512^2 maps, 640 x 480) with an empty Numba cache, then again with
-the cache the first one wrote.
+the cache the first one wrote; then, with that cache, the command line as a user runs it:
+``hybridocc render --out DIR`` (the default scene rendered to disk: EXR, PNG, manifest) and
+``hybridocc --help``, each the fastest of ``--warm-runs`` processes after one that fills the
+cache for the CLI's own writers.
 
 ``NUMBA_CACHE_DIR`` points both processes at a temporary folder, so the working tree's own
 cache is neither used nor disturbed.  Each process reports its import time and its render
@@ -24,6 +27,9 @@ from pathlib import Path
 
 RESULTS = Path(__file__).resolve().parent / "results"
 TARGET_COLD_S = 30.0
+TARGET_CLI_RENDER_S = 1.5  # issue 12: a second process renders the default scene to disk
+TARGET_HELP_S = 0.5
+CLI = "import sys; from hybridocc.cli import main; sys.exit(main(sys.argv[1:]))"
 CHILD = """
 import json, time
 start = time.perf_counter()
@@ -48,10 +54,25 @@ def run(cache, pythonpath=None):
     return dict(json.loads(out.stdout.strip().splitlines()[-1]), wall_s=wall, cpu_s=cpu)
 
 
+def run_cli(cache, argv, pythonpath=None):
+    """Wall seconds of one ``hybridocc ARGV`` process."""
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(cache))
+    if pythonpath:
+        env["PYTHONPATH"] = str(pythonpath) + os.pathsep + env.get("PYTHONPATH", "")
+    start = time.perf_counter()
+    subprocess.run([sys.executable, "-c", CLI, *argv], check=True, capture_output=True, env=env,
+                   cwd=tempfile.gettempdir())
+    return time.perf_counter() - start
+
+
 def cold_and_warm(warm_runs, pythonpath=None):
-    with tempfile.TemporaryDirectory() as cache:
+    with tempfile.TemporaryDirectory() as cache, tempfile.TemporaryDirectory() as out:
         cold = run(cache, pythonpath)
         warm = min((run(cache, pythonpath) for _ in range(warm_runs)), key=lambda r: r["wall_s"])
+        renders = [run_cli(cache, ["render", "--out", os.path.join(out, f"r{i}")], pythonpath)
+                   for i in range(warm_runs + 1)]
+        warm["cli_render_s"] = min(renders[1:])  # the first one compiles the writers' kernels
+        warm["cli_help_s"] = min(run_cli(cache, ["--help"], pythonpath) for _ in range(warm_runs))
     return cold, warm
 
 
@@ -75,11 +96,14 @@ def main():
         f"`python benchmarks/bench_compile.py --warm-runs {args.warm_runs}"
         f"{' --baseline ' + args.baseline if args.baseline else ''}`; {os.cpu_count()} CPUs; load average "
         f"{load_before:.2f} before, {load_after:.2f} after.  Library render in a fresh interpreter (no files "
-        "written; the CLI's own start-up is measured elsewhere).",
+        "written), then the command line.",
         "",
         "| package | process | wall s | CPU s | import s | render s (incl. JIT compile or cache load) | target |",
         "|---|---|---|---|---|---|---|",
     ]
+    cli = ["", f"Command line, warm cache (fastest of {args.warm_runs} processes, wall s):", "",
+           "| package | `hybridocc render --out DIR` (to disk) | target | `hybridocc --help` | target |",
+           "|---|---|---|---|---|"]
     for name, cold, warm in rows:
         lines += [
             f"| {name} | cold (empty Numba cache) | **{cold['wall_s']:.1f}** | {cold['cpu_s']:.1f} | "
@@ -87,7 +111,9 @@ def main():
             f"| {name} | warm (second process, fastest of {args.warm_runs}) | **{warm['wall_s']:.2f}** | "
             f"{warm['cpu_s']:.2f} | {warm['import_s']:.2f} | {warm['render_s']:.2f} | - |",
         ]
-    text = "\n".join(lines) + "\n"
+        cli.append(f"| {name} | **{warm['cli_render_s']:.2f}** | <= {TARGET_CLI_RENDER_S} s | "
+                   f"**{warm['cli_help_s']:.2f}** | <= {TARGET_HELP_S} s |")
+    text = "\n".join(lines + cli) + "\n"
     RESULTS.mkdir(parents=True, exist_ok=True)
     (RESULTS / "compile.md").write_text(text)
     (RESULTS / "compile.json").write_text(json.dumps(dict(rows=[dict(package=n, cold=c, warm=w) for n, c, w in rows],
