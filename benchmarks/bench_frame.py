@@ -19,6 +19,7 @@ import resource
 import subprocess
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -31,6 +32,7 @@ CONFIGS = [
 TARGETS_S = {(128, 512): 0.25, (512, 512): 0.67}  # issue 12
 TARGET_RSS_MIB = {(512, 1024): 600}
 STAGES = ("lights", "gbuffer", "global.shadow_maps", "global.shadow_lookup", "local", "combine")
+COLUMNS = STAGES + ("other",)  # other: scene resolution, the global pass's set-up and sums, result assembly
 
 
 def run_one(config, repeats):
@@ -44,10 +46,11 @@ def run_one(config, repeats):
     ho.render(scene, settings=settings.__class__(**{**settings.__dict__, "lights": 4, "shadow_resolution": 64}))
     best = None
     for _ in range(repeats):
+        start = time.perf_counter()
         result = ho.render(scene, settings=settings)
-        frame = sum(result.timings[k] for k in STAGES)
+        frame = time.perf_counter() - start  # the whole call: the stages and what lies between them
         if best is None or frame < best[0]:
-            best = (frame, dict(result.timings))
+            best = (frame, dict(result.timings, other=frame - sum(result.timings[k] for k in STAGES)))
     frame, timings = best
     tris_per_s = scene.triangle_count * config["lights"] / timings["global.shadow_maps"]
     print(json.dumps({
@@ -76,13 +79,13 @@ def measure(config, repeats, pythonpath):
 
 def table(rows, title):
     lines = [f"### {title}", "",
-             "| lights | shadow res | " + " | ".join(STAGES) + " | frame | target | shadow tris/s | peak RSS MiB |",
-             "|---" * (len(STAGES) + 7) + "|"]
+             "| lights | shadow res | " + " | ".join(COLUMNS) + " | frame | target | shadow tris/s | peak RSS MiB |",
+             "|---" * (len(COLUMNS) + 6) + "|"]
     for row in rows:
         key = (row["config"]["lights"], row["config"]["shadow_resolution"])
         target = TARGETS_S.get(key)
         rss_target = TARGET_RSS_MIB.get(key)
-        lines.append(f"| {key[0]} | {key[1]} | " + " | ".join(f"{row['timings'][s]:.3f}" for s in STAGES)
+        lines.append(f"| {key[0]} | {key[1]} | " + " | ".join(f"{row['timings'].get(s, float('nan')):.3f}" for s in COLUMNS)
                      + f" | **{row['frame_s']:.3f}** | {f'<= {target} s' if target else (f'<= {rss_target} MiB' if rss_target else '-')} | "
                      f"{row['shadow_triangles_per_s'] / 1e6:.0f} M | {row['peak_rss_mib']:.0f} |")
     return lines
@@ -125,7 +128,8 @@ def main():
         "",
         f"Machine: {platform.machine()}, {os.cpu_count()} CPUs, {first['threads']} Numba threads, Python "
         f"{platform.python_version()}; load average {load_before:.2f} before, {load_after:.2f} after.  Times in "
-        f"seconds, fastest of {repeats} frames x {rounds} processes per row, after JIT warm-up; 'lights' is the "
+        f"seconds, fastest of {repeats} frames x {rounds} processes per row, after JIT warm-up; 'frame' is the "
+        "wall time of the whole `render` call, 'other' what it spends outside the listed stages; 'lights' is the "
         "probe sampling (once per probe in an animation).  "
         f"`python {' '.join(['benchmarks/bench_frame.py'] + sys.argv[1:])}`",
         "",

@@ -40,6 +40,7 @@ and sums run in a fixed order (:func:`probe_integral`).
 """
 import os
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -435,7 +436,13 @@ def default_probe(width=512):
     Probe
         layout "latlong".
     """
-    width = _check_latlong_width(width, 4)
+    return _default_probe(_check_latlong_width(width, 4))
+
+
+@lru_cache(maxsize=4)
+def _default_probe(width):
+    """:func:`default_probe`, built once per width and process (about 25 ms at 512; a Probe is
+    immutable: frozen, with a read-only radiance array)."""
     height = width // 2
     d = _latlong_directions(height, width)
     y = d[..., 1]

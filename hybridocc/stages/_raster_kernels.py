@@ -776,3 +776,16 @@ def rasterize_gbuffer(vertices, faces, attributes, view_projection, fill_rule, t
                     attr_out[row, col, a] = np.float32((w0 * np.float64(attributes[c0, a])
                                                         + w1 * np.float64(attributes[c1, a]))
                                                        + w2 * np.float64(attributes[c2, a]))
+
+
+@ngjit
+def normalize_rows(v, out):
+    """out (N, 3) float32: each row of v (N, 3) float64 over its length
+    ``sqrt((x^2 + y^2) + z^2)``, 0 where the length is 0."""
+    for i in range(v.shape[0]):
+        x, y, z = v[i, 0], v[i, 1], v[i, 2]
+        length = np.sqrt((x * x + y * y) + z * z)
+        ok = length > 0
+        out[i, 0] = np.float32(x / length) if ok else 0.0
+        out[i, 1] = np.float32(y / length) if ok else 0.0
+        out[i, 2] = np.float32(z / length) if ok else 0.0

@@ -31,6 +31,17 @@ def reconstruct_world(depth, near, far, p00, p11, view_to_world, out):
 
 
 @ngjit
+def flip_towards(n, p, ex, ey, ez, out):
+    """out (N, 3) float32: n (N, 3) float64, negated where ``(n . (e - p)) < 0`` (p (N, 3)
+    float64, e the eye), the dot product summed left to right."""
+    for i in range(n.shape[0]):
+        facing = (n[i, 0] * (ex - p[i, 0]) + n[i, 1] * (ey - p[i, 1])) + n[i, 2] * (ez - p[i, 2])
+        sign = -1.0 if facing < 0 else 1.0
+        for k in range(3):
+            out[i, k] = np.float32(sign * n[i, k])
+
+
+@ngjit
 def fill_noise_texture(seed, out):
     """out (S, S, 2) float32: points uniform in the unit disk, by rejection from the hash.
 

@@ -142,10 +142,14 @@ def interpolate(values, faces, triangle_id, barycentrics):
 
 
 def normalize(vectors):
-    """Unit vectors along the last axis (float64 math, float32 out); zero stays zero."""
-    v = np.asarray(vectors, np.float64)
-    length = np.sqrt((v[..., 0] * v[..., 0] + v[..., 1] * v[..., 1]) + v[..., 2] * v[..., 2])[..., None]
-    return np.where(length > 0, v / np.where(length > 0, length, 1.0), 0.0).astype(np.float32)
+    """Unit vectors along the last axis (..., 3): ``v / sqrt((x^2 + y^2) + z^2)`` in float64,
+    rounded to float32; zero stays zero."""
+    v = np.ascontiguousarray(vectors, np.float64)
+    if v.shape[-1:] != (3,):
+        raise ParameterError(f"normalize needs vectors along a last axis of 3, got shape {v.shape}")
+    out = np.empty(v.shape, np.float32)
+    K.normalize_rows(v.reshape(-1, 3), out.reshape(-1, 3))
+    return out
 
 
 def rasterize(scene, camera, *, fill_rule="top-left", tile_size=DEFAULT_TILE_SIZE):

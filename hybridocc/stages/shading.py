@@ -68,11 +68,17 @@ def reconstruct_positions(depth, camera):
 
 
 def face_camera(normal, position, eye):
-    """Normals (H, W, 3) float32 flipped where they point away from the camera at ``eye``."""
-    n = np.asarray(normal, np.float64)
-    to_eye = np.asarray(eye, np.float64) - np.asarray(position, np.float64)
-    facing = (n[..., 0] * to_eye[..., 0] + n[..., 1] * to_eye[..., 1]) + n[..., 2] * to_eye[..., 2]
-    return np.where((facing < 0)[..., None], -n, n).astype(np.float32)
+    """Normals (H, W, 3) float32 flipped where they point away from the camera at ``eye``:
+    where ``(n_x t_x + n_y t_y) + n_z t_z < 0`` with ``t = eye - position``, all in float64."""
+    n = np.ascontiguousarray(normal, np.float64)
+    p = np.ascontiguousarray(position, np.float64)
+    e = np.asarray(eye, np.float64)
+    if n.shape[-1:] != (3,) or p.shape != n.shape or e.shape != (3,):
+        raise ParameterError(f"face_camera needs normals and positions of one shape (..., 3) and a 3-vector eye, "
+                             f"got {n.shape}, {p.shape} and {e.shape}")
+    out = np.empty(n.shape, np.float32)
+    K.flip_towards(n.reshape(-1, 3), p.reshape(-1, 3), e[0], e[1], e[2], out.reshape(-1, 3))
+    return out
 
 
 @dataclass(frozen=True, eq=False)
