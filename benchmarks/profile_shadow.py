@@ -68,7 +68,7 @@ def shadow_phases(lights, resolution, repeats):
             elapsed = cpu = 0.0
             for m in matrices:
                 start, start_cpu = time.perf_counter(), cpu_seconds()
-                K.draw_depth_maps(columns, tri, m, np.arange(len(m)), K.worker_count(len(m)), K.FILL_TOP_LEFT, maps[:len(m)], phase,
+                K.profile_depth_maps(columns, tri, m, np.arange(len(m)), K.worker_count(len(m)), K.FILL_TOP_LEFT, maps[:len(m)], phase,
                                   checks[:len(m)])
                 elapsed += time.perf_counter() - start
                 cpu += cpu_seconds() - start_cpu

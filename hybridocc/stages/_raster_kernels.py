@@ -373,17 +373,10 @@ def worker_count(n):
     return max(1, min(nb.get_num_threads(), n))
 
 
-@ngjit_parallel
-def draw_depth_maps(columns, tri, matrices, order, workers, fill_rule, maps, phase, checks):
-    """Orthographic depth maps of the drawable triangles tri (:func:`drawable_triangles`) of
-    the vertices columns (3, V) (:func:`vertex_columns`), one per light; see
-    :func:`rasterize_depth_maps`.  Worker w (one per thread, :func:`worker_count`) draws the
-    lights order[w], order[w + workers], ... in turn, each map serially: dealt out round-robin,
-    so that runs of costly (grazing) lights are shared, into its own set of snapped vertices
-    (allocated once per call: allocating them per light made the threads queue for the
-    allocator and its page faults).  Each worker clears its map to 1 just before drawing it
-    (while it is in that core's cache), so maps may arrive uninitialised.  checks (B,) int64
-    receives the per-map checksum of a profile phase (0 for PHASE_FULL)."""
+@nb.njit(inline="always", **JIT_OPTIONS)
+def deal_lights(columns, tri, matrices, order, workers, fill_rule, maps, phase, checks):
+    """The body of :func:`draw_depth_maps` and :func:`profile_depth_maps` (inlined, so that the
+    first compiles with its phase a constant: a third less to compile)."""
     nv = columns.shape[1]
     limit = GUARD_BAND * maps.shape[1]
     snapped = np.empty((workers, 2, nv), np.int32)
@@ -400,6 +393,26 @@ def draw_depth_maps(columns, tri, matrices, order, workers, fill_rule, maps, pha
                 checks[b] = draw_depth_map(tri, sx, sy, sz, all_valid, exact, fill_rule, maps[b], phase)
 
 
+@ngjit_parallel
+def draw_depth_maps(columns, tri, matrices, order, workers, fill_rule, maps):
+    """Orthographic depth maps of the drawable triangles tri (:func:`drawable_triangles`) of
+    the vertices columns (3, V) (:func:`vertex_columns`), one per light; see
+    :func:`rasterize_depth_maps`.  Worker w (one per thread, :func:`worker_count`) draws the
+    lights order[w], order[w + workers], ... in turn, each map serially: dealt out round-robin,
+    so that runs of costly (grazing) lights are shared, into its own set of snapped vertices
+    (allocated once per call: allocating them per light made the threads queue for the
+    allocator and its page faults).  Each worker clears its map to 1 just before drawing it
+    (while it is in that core's cache), so maps may arrive uninitialised."""
+    deal_lights(columns, tri, matrices, order, workers, fill_rule, maps, PHASE_FULL, np.empty(maps.shape[0], np.int64))
+
+
+@ngjit_parallel
+def profile_depth_maps(columns, tri, matrices, order, workers, fill_rule, maps, phase, checks):
+    """:func:`draw_depth_maps` stopped after ``phase`` (benchmarks/profile_shadow.py); checks
+    (B,) int64 receives each map's checksum of that phase."""
+    deal_lights(columns, tri, matrices, order, workers, fill_rule, maps, phase, checks)
+
+
 def rasterize_depth_maps(vertices, faces, matrices, fill_rule, maps):
     """Orthographic depth maps, one per light, lights in parallel (each map drawn serially).
 
@@ -410,10 +423,9 @@ def rasterize_depth_maps(vertices, faces, matrices, fill_rule, maps):
     batches of one scene call :func:`drawable_triangles` and :func:`vertex_columns` once and
     :func:`draw_depth_maps` per batch.)
     """
-    checks = np.empty(maps.shape[0], np.int64)
     n = maps.shape[0]
     draw_depth_maps(vertex_columns(vertices), drawable_triangles(vertices, faces), matrices, np.arange(n),
-                    worker_count(n), fill_rule, maps, PHASE_FULL, checks)
+                    worker_count(n), fill_rule, maps)
 
 
 # --------------------------------------------------------------------------- G-buffer

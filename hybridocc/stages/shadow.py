@@ -135,10 +135,9 @@ def _draw(geometry, frames, indices, fill_code, maps=None):
     drawn into ``maps`` (B, R, R) float32 (a new array when None; the kernel clears it)."""
     r = frames.resolution
     maps = np.empty((len(indices), r, r), np.float32) if maps is None else maps
-    checks = np.empty(len(indices), np.int64)
     columns, triangles = geometry
     K.draw_depth_maps(columns, triangles, np.ascontiguousarray(frames.matrices[indices]),
-                      np.arange(len(indices)), K.worker_count(len(indices)), fill_code, maps, K.PHASE_FULL, checks)
+                      np.arange(len(indices)), K.worker_count(len(indices)), fill_code, maps)
     return maps
 
 
