@@ -24,7 +24,13 @@ def nearest_light(texels, sorted_lights, sorted_index, out):
     for m in prange(texels.shape[0]):
         tx, ty, tz = texels[m, 0], texels[m, 1], texels[m, 2]
         rt = np.sqrt(max(0.0, 1.0 - ty * ty))
-        start = np.searchsorted(ly_all, ty)
+        start, hi = 0, n  # the first light with ly >= ty (a binary search written out: np.searchsorted
+        while start < hi:  # would compile NumPy's generic sort helpers, about 2 s of a cold start)
+            mid = (start + hi) >> 1
+            if ly_all[mid] < ty:
+                start = mid + 1
+            else:
+                hi = mid
         best = -np.inf
         best_index = n + 1
         for direction in range(2):
