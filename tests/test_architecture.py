@@ -11,7 +11,10 @@ import pytest
 import hybridocc
 
 ROOT = Path(hybridocc.__file__).resolve().parent
-LAZY_ALLOWED = {"embreex", "imageio", "skimage", "matplotlib", "tqdm", "OpenEXR", "importlib", "dask", "distributed", "cv2"}
+# trimesh and scipy too: required, but a render of a cached built-in scene needs neither trimesh nor scipy.sparse
+# (about 0.9 s of start-up; Numba itself imports scipy.linalg)
+LAZY_ALLOWED = {"embreex", "imageio", "skimage", "matplotlib", "tqdm", "OpenEXR", "importlib", "dask", "distributed", "cv2",
+                "trimesh", "scipy"}
 
 
 def test_import_linter_contracts_are_kept():

@@ -27,7 +27,6 @@ import math
 import os
 
 import numpy as np
-import trimesh
 
 from .. import _setup_math as smath
 from ..errors import InputFileError, ParameterError
@@ -48,6 +47,8 @@ def _static(mesh, albedo, name, *, crease_degrees=None):
 
 
 def _upright_cylinder(radius, height, sections, centre):
+    import trimesh  # lazy: a render or verify that needs no animation needs no trimesh (docs/architecture.md)
+
     mesh = trimesh.creation.cylinder(radius=radius, height=height, sections=sections)
     mesh.apply_transform(rotation_matrix((1.0, 0.0, 0.0), -0.5 * math.pi))  # Z -> Y
     mesh.apply_translation(centre)
@@ -107,6 +108,8 @@ def flag_animation(*, fps=DEFAULT_FPS, pole=(-0.9, -1.2), fly_length=1.9, height
     ObjectAnimation
         Unbounded, ``period_s`` = 2.
     """
+    import trimesh  # lazy: a render or verify that needs no animation needs no trimesh (docs/architecture.md)
+
     px, pz = pole
     pole_radius = 0.045
     faces, u, w, pane = banner_mesh()
@@ -202,6 +205,8 @@ def tube_animation(*, fps=DEFAULT_FPS, length=2.4, semi_axes=(0.30, 0.16)):
     ObjectAnimation
         Unbounded, ``period_s`` = 2.
     """
+    import trimesh  # lazy: a render or verify that needs no animation needs no trimesh (docs/architecture.md)
+
     faces, s, phi = tube_mesh()
     sa, sb = semi_axes
     psi = 0.6

@@ -26,7 +26,6 @@ import os
 from dataclasses import dataclass
 
 import numpy as np
-import trimesh
 
 from .._validate import check_vector
 from ..errors import InputFileError, ParameterError, SceneError
@@ -149,6 +148,8 @@ def gltf_camera_spec(path):
     if path is None or not str(path).lower().endswith((".gltf", ".glb")):
         raise ParameterError(f"--camera gltf needs a glTF / GLB scene file, got {path!r}")
     try:
+        import trimesh  # lazy: a built-in scene from the scene cache needs no trimesh (docs/architecture.md)
+
         scene = trimesh.load(os.fspath(path), force="scene")
     except Exception as exc:  # noqa: BLE001 - trimesh raises many types for a bad file
         raise SceneError(f"cannot read {path!r}: {exc}") from None

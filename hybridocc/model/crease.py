@@ -25,8 +25,6 @@ import hashlib
 import math
 
 import numpy as np
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 
 from ..errors import ParameterError
 from ._crease_orders import LEGACY_ORDERS, check_table
@@ -86,6 +84,9 @@ def groups(vertices, faces, angle_degrees):
     linked = np.unique(smooth)  # integers: sorted, no ties
     if len(linked) == 0:
         return None
+    from scipy.sparse import coo_matrix  # lazy, like trimesh: only a crease split needs it
+    from scipy.sparse.csgraph import connected_components
+
     graph = coo_matrix((np.ones(len(smooth)), (smooth[:, 0], smooth[:, 1])), shape=(len(f), len(f)))
     _, labels = connected_components(graph, directed=False)
     # relabel by smallest face index (scipy's numbering is that already; this makes it explicit)

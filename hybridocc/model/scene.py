@@ -28,7 +28,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import trimesh
 
 from .._validate import check_path, check_real
 from ..colour import srgb_to_linear
@@ -243,6 +242,8 @@ def load_scene(path, *, crease_angle=DEFAULT_CREASE_ANGLE):
     crease_angle = check_real("crease_angle", crease_angle, 0.0, 180.0)
     check_scene_file(path)
     try:
+        import trimesh  # lazy: a built-in scene from the scene cache needs no trimesh (docs/architecture.md)
+
         loaded = trimesh.load(str(path), force="scene", process=False)
         meshes = _placed_meshes(loaded)
     except Exception as exc:  # trimesh raises many types for unreadable files
@@ -264,6 +265,8 @@ def _placed_meshes(loaded):
     """Every triangle mesh of a trimesh Scene moved to its node's place, as ``Scene.dump`` does,
     but keeping the file's vertex normals (copied with the cache, so ``apply_transform`` turns
     them; ``dump`` drops them)."""
+    import trimesh
+
     meshes = []
     for node in loaded.graph.nodes_geometry:
         transform, name = loaded.graph[node]
@@ -298,6 +301,8 @@ def _flatten_mesh(mesh, path, crease_angle=180.0, textured=None):
         vertices, albedo = vertices[corners], albedo[corners]
         faces = np.arange(len(corners), dtype=np.int64).reshape(-1, 3)
     elif crease_angle < 180.0:
+        import trimesh
+
         # CPU-independent splitting (crease.py); each new vertex keeps its source vertex's albedo
         # (and UV: they travel together)
         vertices, faces, source = crease_split(trimesh.Trimesh(vertices, faces, process=False), crease_angle,

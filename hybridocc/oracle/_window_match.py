@@ -19,13 +19,14 @@ interval but that have no match at all.
 With a ULP tolerance, step 2 is skipped (a ULP match is not an interval of values).
 """
 import numpy as np
-from scipy import ndimage
 
 __all__ = ["window_matches"]
 
 
 def _window_range(values, low_fill, high_fill, finite, d):
     size = (2 * d + 1, 2 * d + 1, 1)
+    from scipy import ndimage  # lazy, like trimesh: only a position tolerance needs it
+
     lows = ndimage.minimum_filter(np.where(finite, values, low_fill), size=size, mode="constant", cval=low_fill)
     highs = ndimage.maximum_filter(np.where(finite, values, high_fill), size=size, mode="constant", cval=high_fill)
     return lows, highs

@@ -5,6 +5,7 @@ to :data:`BUILTIN_SCENES` here (docs/architecture.md).
 """
 from ..model.scene import DEFAULT_CREASE_ANGLE, Scene, load_scene
 from .builtin import default_scene, plane_scene, sphere_scene
+from .cache import cached_scene
 from .study import STUDY_SCENES, fins_scene
 
 __all__ = ["BUILTIN_SCENES", "default_scene", "sphere_scene", "plane_scene", "fins_scene", "get_scene"]
@@ -13,12 +14,13 @@ BUILTIN_SCENES = {"default": default_scene, "sphere": sphere_scene, "plane": pla
 
 
 def get_scene(name_or_path, *, crease_angle=DEFAULT_CREASE_ANGLE):
-    """A Scene as given, a built-in scene by name (``default``, ``sphere``, ``plane``, ``fins``),
-    else a mesh file path to load with :func:`~hybridocc.model.scene.load_scene` (with
-    ``crease_angle``, which only mesh files without normals use)."""
+    """A Scene as given, a built-in scene by name (``default``, ``sphere``, ``plane``, ``fins``;
+    built once per process and kept on disk, :mod:`hybridocc.scenes.cache`), else a mesh file
+    path to load with :func:`~hybridocc.model.scene.load_scene` (with ``crease_angle``, which only
+    mesh files without normals use)."""
     if isinstance(name_or_path, Scene):
         return name_or_path
     key = str(name_or_path)
     if key in BUILTIN_SCENES:
-        return BUILTIN_SCENES[key]()
+        return cached_scene(key, BUILTIN_SCENES[key])
     return load_scene(key, crease_angle=crease_angle)

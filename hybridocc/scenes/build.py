@@ -1,6 +1,5 @@
 """Building blocks of the built-in scenes: a tessellated grid and a translated copy of a mesh."""
 import numpy as np
-import trimesh
 
 __all__ = ["grid", "translated"]
 
@@ -16,6 +15,8 @@ def grid(nx, nz, size_x, size_z, height=None):
     a, b, c, d = i, i + 1, i + nx + 1, i + nx + 2
     # counter-clockwise seen from +Y, so face normals point up
     faces = np.concatenate([np.stack([a, c, b], -1).reshape(-1, 3), np.stack([b, c, d], -1).reshape(-1, 3)])
+    import trimesh  # lazy: a built-in scene from the scene cache needs no trimesh (docs/architecture.md)
+
     return trimesh.Trimesh(vertices, faces, process=False)
 
 

@@ -1,7 +1,6 @@
 """The built-in scenes: ``default`` (both effects of the paper), ``sphere`` (analytic shadow) and
 ``plane`` (no occlusion at all)."""
 import numpy as np
-import trimesh
 
 from ..model.scene import concatenate_parts, mesh_part
 from .build import grid, translated
@@ -25,6 +24,8 @@ def default_scene():
     thin pillars and a relief panel of creases and pits hold small concave detail that only the
     local part resolves.
     """
+    import trimesh  # lazy: a built-in scene from the scene cache needs no trimesh (docs/architecture.md)
+
     parts = [
         mesh_part(grid(128, 128, 6.5, 6.5), (0.72, 0.72, 0.70)),
         mesh_part(translated(trimesh.creation.icosphere(subdivisions=5, radius=0.9), (-1.35, 1.2, -1.0)), (0.80, 0.30, 0.25)),
@@ -54,6 +55,8 @@ def sphere_scene(*, radius=0.5, height=1.0, ground=6.0, ground_cells=64, subdivi
     Used for the analytic shadow test: under a directional light at angle theta from the
     vertical, the sphere's shadow on the ground is an ellipse of area pi r^2 / cos(theta).
     """
+    import trimesh  # lazy: a built-in scene from the scene cache needs no trimesh (docs/architecture.md)
+
     return concatenate_parts([
         mesh_part(grid(ground_cells, ground_cells, ground, ground), (0.8, 0.8, 0.8)),
         mesh_part(translated(trimesh.creation.icosphere(subdivisions=subdivisions, radius=radius), (0.0, height, 0.0)),

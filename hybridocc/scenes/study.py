@@ -26,7 +26,6 @@ Same conventions as :mod:`hybridocc.model.scene` (flat float32/int32 arrays, dou
 triangles).  ``STUDY_SCENES`` maps names to constructors; :func:`hybridocc.truth.render_truth`
 knows them by name through the registry of :mod:`hybridocc.scenes`.
 """
-import trimesh
 
 from ..model.scene import concatenate_parts, mesh_part
 from .build import grid, translated
@@ -57,6 +56,8 @@ def fins_scene(*, fin_thickness=FIN_THICKNESS, plate_gap=PLATE_GAP, ground=3.0, 
     -------
     Scene named "fins"
     """
+    import trimesh  # lazy: a built-in scene from the scene cache needs no trimesh (docs/architecture.md)
+
     box = trimesh.creation.box
     parts = [mesh_part(grid(ground_cells, ground_cells, ground, ground), (0.7, 0.7, 0.7))]
     fx, fz = FIN_CENTRE

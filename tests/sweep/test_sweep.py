@@ -93,9 +93,10 @@ def test_a_worker_killed_mid_sweep_then_a_rerun_completes_the_store(tmp_path):
     thread = threading.Thread(target=run)
     thread.start()
     deadline = time.monotonic() + 120
-    while time.monotonic() < deadline and thread.is_alive() and len(Store(root).keys() if root.exists() else []) < 4:
+    marker = root / "store.json"  # the store is one once its marker is written (the folders come first)
+    while time.monotonic() < deadline and thread.is_alive() and len(Store(root).keys() if marker.is_file() else []) < 4:
         busy = [w for w, tasks in client.processing().items() if tasks]
-        if not killed and busy and root.exists() and Store(root).keys():
+        if not killed and busy and marker.is_file() and Store(root).keys():
             os.kill(client.run(os.getpid)[busy[0]], signal.SIGKILL)
             killed.append(busy[0])
         time.sleep(0.02)
