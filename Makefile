@@ -34,7 +34,7 @@ bench: $(VENV)/.installed  ## frame (before/after BENCH_BASELINE), profile, llvm
 	$(BIN)/python benchmarks/profile_shadow.py
 	$(BIN)/python benchmarks/bench_llvmpipe.py
 	$(BIN)/python benchmarks/bench_scaling.py
-	$(BIN)/python benchmarks/bench_compile.py --baseline $(BENCH_BASELINE)
+	$(BIN)/python benchmarks/bench_compile.py --baseline $(BENCH_BASELINE) --cold-runs 3
 	$(BIN)/python benchmarks/bench_raster.py
 	$(BIN)/python benchmarks/bench_animation.py
 

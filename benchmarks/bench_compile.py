@@ -65,9 +65,16 @@ def run_cli(cache, argv, pythonpath=None):
     return time.perf_counter() - start
 
 
-def cold_and_warm(warm_runs, pythonpath=None):
+def cold_and_warm(warm_runs, pythonpath=None, cold_runs=1):
+    """The fastest of ``cold_runs`` cold processes (each with an empty cache; 'cold_walls' keeps
+    them all: on a shared machine compile times vary by a fifth), then the warm ones."""
+    colds = []
+    for _ in range(cold_runs - 1):
+        with tempfile.TemporaryDirectory() as cache:
+            colds.append(run(cache, pythonpath))
     with tempfile.TemporaryDirectory() as cache, tempfile.TemporaryDirectory() as out:
-        cold = run(cache, pythonpath)
+        colds.append(run(cache, pythonpath))  # the last one's cache serves the warm processes
+        cold = dict(min(colds, key=lambda r: r["wall_s"]), cold_walls=[r["wall_s"] for r in colds])
         warm = min((run(cache, pythonpath) for _ in range(warm_runs)), key=lambda r: r["wall_s"])
         renders = [run_cli(cache, ["render", "--out", os.path.join(out, f"r{i}")], pythonpath)
                    for i in range(warm_runs + 1)]
@@ -79,6 +86,7 @@ def cold_and_warm(warm_runs, pythonpath=None):
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--warm-runs", type=int, default=3)
+    parser.add_argument("--cold-runs", type=int, default=1, help="cold processes per package (the fastest counts)")
     parser.add_argument("--baseline", help="also measure the package at this git revision (first)")
     args = parser.parse_args()
     load_before = os.getloadavg()[0]
@@ -87,19 +95,19 @@ def main():
         from bench_frame import extract
 
         with tempfile.TemporaryDirectory() as tmp:
-            rows.append((f"revision {args.baseline}", *cold_and_warm(args.warm_runs, extract(args.baseline, Path(tmp)))))
-    rows.append(("this tree", *cold_and_warm(args.warm_runs)))
+            rows.append((f"revision {args.baseline}", *cold_and_warm(args.warm_runs, extract(args.baseline, Path(tmp)), args.cold_runs)))
+    rows.append(("this tree", *cold_and_warm(args.warm_runs, cold_runs=args.cold_runs)))
     load_after = os.getloadavg()[0]
     lines = [
         "# Cold compile and warm second process (default scene, 128 lights, 512^2, 640 x 480)",
         "",
-        f"`python benchmarks/bench_compile.py --warm-runs {args.warm_runs}"
+        f"`python benchmarks/bench_compile.py --warm-runs {args.warm_runs} --cold-runs {args.cold_runs}"
         f"{' --baseline ' + args.baseline if args.baseline else ''}`; {os.cpu_count()} CPUs; load average "
         f"{load_before:.2f} before, {load_after:.2f} after.  Library render in a fresh interpreter (no files "
         "written), then the command line.",
         "",
-        "| package | process | wall s | CPU s | import s | render s (incl. JIT compile or cache load) | target |",
-        "|---|---|---|---|---|---|---|",
+        "| package | process | wall s | CPU s | import s | render s (incl. JIT compile or cache load) | target | all cold runs, wall s |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     cli = ["", f"Command line, warm cache (fastest of {args.warm_runs} processes, wall s):", "",
            "| package | `hybridocc render --out DIR` (to disk) | target | `hybridocc --help` | target |",
@@ -107,9 +115,10 @@ def main():
     for name, cold, warm in rows:
         lines += [
             f"| {name} | cold (empty Numba cache) | **{cold['wall_s']:.1f}** | {cold['cpu_s']:.1f} | "
-            f"{cold['import_s']:.2f} | {cold['render_s']:.1f} | < {TARGET_COLD_S:.0f} s |",
+            f"{cold['import_s']:.2f} | {cold['render_s']:.1f} | < {TARGET_COLD_S:.0f} s | "
+            f"{', '.join(f'{w:.1f}' for w in cold['cold_walls'])} |",
             f"| {name} | warm (second process, fastest of {args.warm_runs}) | **{warm['wall_s']:.2f}** | "
-            f"{warm['cpu_s']:.2f} | {warm['import_s']:.2f} | {warm['render_s']:.2f} | - |",
+            f"{warm['cpu_s']:.2f} | {warm['import_s']:.2f} | {warm['render_s']:.2f} | - | |",
         ]
         cli.append(f"| {name} | **{warm['cli_render_s']:.2f}** | <= {TARGET_CLI_RENDER_S} s | "
                    f"**{warm['cli_help_s']:.2f}** | <= {TARGET_HELP_S} s |")
