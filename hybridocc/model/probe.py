@@ -436,13 +436,17 @@ def default_probe(width=512):
     Probe
         layout "latlong".
     """
-    return _default_probe(_check_latlong_width(width, 4))
+    width = _check_latlong_width(width, 4)
+    return _kept_default_probe(width) if width <= KEEP_DEFAULT_PROBE_WIDTH else _default_probe(width)
 
 
-@lru_cache(maxsize=4)
+#: default probes up to this width are built once per process (a Probe is immutable: frozen,
+#: with a read-only radiance array); 512 takes about 25 ms to build, 2048 holds 24 MiB
+KEEP_DEFAULT_PROBE_WIDTH = 2048
+
+
 def _default_probe(width):
-    """:func:`default_probe`, built once per width and process (about 25 ms at 512; a Probe is
-    immutable: frozen, with a read-only radiance array)."""
+    """The body of :func:`default_probe`."""
     height = width // 2
     d = _latlong_directions(height, width)
     y = d[..., 1]
@@ -462,6 +466,9 @@ def _default_probe(width):
     omega_disc = 2.0 * np.pi * (1.0 - cos_radius)
     rad[disc] = np.array(SUN_RADIANCE) * (omega_disc / omega_texels)
     return Probe(rad.astype(np.float32), "latlong")
+
+
+_kept_default_probe = lru_cache(maxsize=2)(_default_probe)
 
 
 def uniform_probe(radiance=1.0, width=64):

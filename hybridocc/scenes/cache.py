@@ -4,8 +4,10 @@ Building ``default`` takes about 0.25 s, after 0.75 s of importing trimesh; a pr
 its arrays on disk needs neither (a warm ``hybridocc render`` is about a second faster).  The
 disk entry's name holds a SHA-256 of everything a built-in scene is made from: the bytes of the
 hybridocc sources that build it (``scenes/`` and ``model/``), the trimesh, NumPy and SciPy
-versions and the scene's name.  Each entry also stores the scene's :meth:`Scene.digest`, checked
-on load, so a damaged entry is rebuilt (and rewritten).  Scenes with textures are not cached.
+versions, the scene's name and its builder's qualified name; only builders defined in those
+folders are kept on disk (another one's edits would not change the key).  Each entry also
+stores the scene's :meth:`Scene.digest`, checked on load, so a damaged entry is rebuilt (and
+rewritten).  Scenes with textures are not kept on disk.
 
 Where: ``$HYBRIDOCC_CACHE_DIR``; else ``$NUMBA_CACHE_DIR/hybridocc`` (one variable moves, or
 empties, both caches); else ``__pycache__`` beside this module, as Numba does; else
@@ -13,6 +15,7 @@ empties, both caches); else ``__pycache__`` beside this module, as Numba does; e
 means no disk cache: nothing is reported and nothing fails.
 """
 import hashlib
+import inspect
 import os
 import tempfile
 from functools import lru_cache
@@ -21,7 +24,6 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import HybridoccError
 from ..io.atomic import atomic_path
 from ..model.scene import Scene
 
@@ -33,18 +35,19 @@ _FIELDS = ("vertices", "faces", "normals", "albedo")
 def cache_dir():
     """The folder of the disk cache (see the module docstring), or None if none is writable."""
     if os.environ.get("HYBRIDOCC_CACHE_DIR"):
-        candidates = [Path(os.environ["HYBRIDOCC_CACHE_DIR"])]
+        candidates = [lambda: Path(os.environ["HYBRIDOCC_CACHE_DIR"])]
     elif os.environ.get("NUMBA_CACHE_DIR"):
-        candidates = [Path(os.environ["NUMBA_CACHE_DIR"]) / "hybridocc"]
-    else:
-        home = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
-        candidates = [Path(__file__).resolve().parent / "__pycache__", home / "hybridocc"]
-    for folder in candidates:
+        candidates = [lambda: Path(os.environ["NUMBA_CACHE_DIR"]) / "hybridocc"]
+    else:  # the home folder only when needed: Path.home() raises where HOME is unset and unknown
+        candidates = [lambda: Path(__file__).resolve().parent / "__pycache__",
+                      lambda: Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "hybridocc"]
+    for candidate in candidates:
         try:
+            folder = candidate()
             folder.mkdir(parents=True, exist_ok=True)
             with tempfile.TemporaryFile(dir=folder):
                 return folder
-        except OSError:
+        except (OSError, RuntimeError):
             continue
     return None
 
@@ -53,17 +56,33 @@ def cache_dir():
 def _build_key():
     """SHA-256 over the sources that build a scene and the versions of what they call."""
     h = hashlib.sha256()
-    for folder in _SOURCES:
-        for path in sorted(folder.glob("*.py")):
-            h.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
+    sources = sorted(path for folder in _SOURCES for path in folder.rglob("*.py"))
+    if not sources:  # an install without sources: nothing to key on, so no disk cache
+        raise LookupError("no hybridocc sources to key the scene cache on")
+    for path in sources:
+        h.update(str(path.relative_to(_SOURCES[0].parent)).encode() + b"\0" + path.read_bytes() + b"\0")
     for name in _DEPENDENCIES:
         h.update(f"{name}={metadata.version(name)}\0".encode())
     return h.hexdigest()
 
 
-def entry_path(folder, name):
-    """The disk entry of built-in scene ``name`` in ``folder``."""
-    return Path(folder) / f"scene-{name}-{hashlib.sha256((_build_key() + name).encode()).hexdigest()[:24]}.npz"
+def entry_path(folder, name, build):
+    """The disk entry of built-in scene ``name`` made by the function ``build`` in ``folder``."""
+    label = f"{name}\0{build.__module__}.{build.__qualname__}\0{_build_key()}"
+    return Path(folder) / f"scene-{name}-{hashlib.sha256(label.encode()).hexdigest()[:24]}.npz"
+
+
+def _disk_entry(name, build):
+    """Where ``build``'s scene is kept, or None: no writable place, no sources to key on, or a
+    builder whose source lies outside the keyed folders (its edits would not change the key)."""
+    try:
+        source = Path(inspect.getsourcefile(build)).resolve()
+        if not any(folder in source.parents for folder in _SOURCES):
+            return None
+        folder = cache_dir()
+        return None if folder is None else entry_path(folder, name, build)
+    except Exception:  # noqa: BLE001 - whatever stops the cache only means building the scene
+        return None
 
 
 @lru_cache(maxsize=None)
@@ -71,8 +90,7 @@ def cached_scene(name, build):
     """The built-in scene ``name``, made by ``build()`` at most once per process and, while its
     sources and dependencies do not change, once per machine.  Scenes are immutable, so every
     caller may share the one object."""
-    folder = cache_dir()
-    path = None if folder is None else entry_path(folder, name)
+    path = _disk_entry(name, build)
     if path is not None and path.is_file():
         scene = _read(path)
         if scene is not None:
@@ -89,7 +107,7 @@ def _read(path):
         with np.load(path, allow_pickle=False) as data:
             scene = Scene(*(data[f] for f in _FIELDS), name=str(data["name"]))
             stored = str(data["digest"])
-    except (OSError, ValueError, KeyError, HybridoccError):
+    except Exception:  # noqa: BLE001 - a damaged entry (bad zip, CRC, truncation, ...) is rebuilt
         return None
     return scene if scene.digest() == stored else None
 
@@ -99,5 +117,5 @@ def _write(path, scene):
         with atomic_path(path) as tmp:
             with open(tmp, "xb") as handle:
                 np.savez(handle, digest=np.array(scene.digest()), name=np.array(scene.name), **{f: getattr(scene, f) for f in _FIELDS})
-    except (OSError, HybridoccError):
-        pass  # no disk cache here: the scene was built and is returned all the same
+    except Exception:  # noqa: BLE001 - no disk cache here: the scene was built and is returned all the same
+        pass

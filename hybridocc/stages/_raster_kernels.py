@@ -23,6 +23,7 @@ import numpy as np
 from numba import prange
 
 from .._jit import JIT_OPTIONS, ngjit, ngjit_parallel
+from ..errors import ParameterError
 
 SUBPIXEL_BITS = 8
 SUBPIXELS = 1 << SUBPIXEL_BITS  # 256 steps per pixel
@@ -199,9 +200,10 @@ FLOAT_EXACT_SNAP = 2.0 ** 24 / SUBPIXELS
 
 
 def vertex_columns(vertices):
-    """(3, V) float64 x, y and z rows of vertices (V, 3): what :func:`light_vertices` reads
-    (one contiguous row per coordinate, so its loop vectorises), made once per frame."""
-    return np.ascontiguousarray(np.asarray(vertices, np.float32).T, np.float64)
+    """(3, V) float64 x, y and z rows of vertices (V, 3) (their values exactly: float32 scenes
+    convert without rounding): what :func:`light_vertices` reads (one contiguous row per
+    coordinate, so its loop vectorises), made once per frame."""
+    return np.ascontiguousarray(np.asarray(vertices).T, np.float64)
 
 
 @ngjit
@@ -423,6 +425,8 @@ def rasterize_depth_maps(vertices, faces, matrices, fill_rule, maps):
     batches of one scene call :func:`drawable_triangles` and :func:`vertex_columns` once and
     :func:`draw_depth_maps` per batch.)
     """
+    if not maps.flags.c_contiguous:  # the vector rows address each map as R x R contiguous texels
+        raise ParameterError("shadow maps must be one C-contiguous (B, R, R) float32 array")
     n = maps.shape[0]
     draw_depth_maps(vertex_columns(vertices), drawable_triangles(vertices, faces), matrices, np.arange(n),
                     worker_count(n), fill_rule, maps)

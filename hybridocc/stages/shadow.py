@@ -135,6 +135,8 @@ def _draw(geometry, frames, indices, fill_code, maps=None):
     drawn into ``maps`` (B, R, R) float32 (a new array when None; the kernel clears it)."""
     r = frames.resolution
     maps = np.empty((len(indices), r, r), np.float32) if maps is None else maps
+    if not maps.flags.c_contiguous:  # the kernel addresses each map as R x R contiguous texels
+        raise ParameterError("shadow maps must be one C-contiguous (B, R, R) float32 array")
     columns, triangles = geometry
     K.draw_depth_maps(columns, triangles, np.ascontiguousarray(frames.matrices[indices]),
                       np.arange(len(indices)), K.worker_count(len(indices)), fill_code, maps)

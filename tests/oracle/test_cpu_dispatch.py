@@ -125,6 +125,7 @@ def golden_env_params():
 @pytest.mark.parametrize("env", golden_env_params())
 def test_golden_digests_hold_under_other_dispatch(env, tmp_path):
     env = dict(env, NUMBA_CACHE_DIR=str(tmp_path / "numba-cache")) if "NUMBA_CPU_NAME" in env else env
+    env = dict(env, HYBRIDOCC_CACHE_DIR=str(tmp_path / "scenes"))  # build the built-in scenes under this dispatch
     got = run_json(GOLDEN_SCRIPT, env, str(HERE.parent / "golden"), timeout=1800)
     for name, digests in got.items():
         expected = GOLDEN["configs"][name]["digests"]

@@ -14,6 +14,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from hybridocc.errors import ParameterError
 from hybridocc.stages import _raster_kernels as K
 
 import raster_reference as ref
@@ -389,6 +390,30 @@ def test_shadow_maps_match_the_reference_bit_for_bit(case, fill_rule):
                                FILL_CODES[fill_rule], maps)
         np.testing.assert_array_equal(maps[0].view(np.uint32), expected.view(np.uint32))
         np.testing.assert_array_equal(maps[1], maps[0])
+
+
+def test_edge_functions_near_the_float_exact_bound_match_the_reference():
+    """Slivers from a corner just inside FLOAT_EXACT_SNAP (65,536 texels) out to a 1024^2 map:
+    edge values near 2^50, still exact in float64 (the vector path), bit for bit as the
+    text-only reference computes them."""
+    r, far = 1024, K.FLOAT_EXACT_SNAP * 0.999
+    vertices = np.array([[-far, 10.2, 0.9], [3.7, 9.6, 0.1], [3.9, 13.4, 0.5],
+                         [2.2, -far, 0.3], [6.1, 1020.3, 0.7], [1.4, 1021.8, 0.2],
+                         [1020.6, 1000.1, 0.4], [far, 1003.7, 0.6], [1023.4, 1005.2, 0.8]], np.float32)
+    faces = np.arange(9).reshape(3, 3)
+    matrix = np.hstack([np.eye(3), np.zeros((3, 1))])
+    maps = np.ones((1, r, r), np.float32)
+    K.rasterize_depth_maps(vertices, faces.astype(np.int32), matrix[None], K.FILL_TOP_LEFT, maps)
+    expected = ref.shadow_map(vertices, faces, matrix, r, ref.TOP_LEFT)
+    assert (expected < 1).sum() > 20  # the slivers cover texels in the map (the premise)
+    np.testing.assert_array_equal(maps[0].view(np.uint32), expected.view(np.uint32))
+
+
+def test_shadow_maps_must_be_c_contiguous():
+    maps = np.ones((2, 8, 16), np.float32)[:, :, ::2]
+    with pytest.raises(ParameterError, match="C-contiguous"):
+        K.rasterize_depth_maps(np.zeros((3, 3), np.float32), np.array([[0, 1, 2]], np.int32),
+                               np.zeros((2, 3, 4)), K.FILL_TOP_LEFT, maps)
 
 
 def test_a_vertex_beyond_the_float_exact_range_turns_the_vector_path_off():
