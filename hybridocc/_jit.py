@@ -1,4 +1,4 @@
-"""The one place that sets Numba flags, and the counter-based hash RNG.
+"""The one place that sets Numba flags, the counter-based hash RNG, and the kernels' one binary search.
 
 Flags: ``njit`` (nopython), ``nogil=True, cache=True``, **no fastmath** (so LLVM may not reorder,
 contract or approximate floating-point operations) and ``error_model="numpy"`` (division by
@@ -58,3 +58,18 @@ def unit_float(h):
 def hash_unit(seed, a, b, c):
     """``unit_float(hash64(seed, a, b, c))``."""
     return unit_float(hash64(seed, a, b, c))
+
+
+@ngjit
+def search_sorted(values, x, lo, hi, right):
+    """``np.searchsorted(values[lo:hi], x, "right" if right else "left") + lo`` for sorted float
+    values: the first k in [lo, hi) with ``values[k] > x`` (right) or ``>= x`` (left), else hi.
+    Written out because np.searchsorted in a kernel compiles NumPy's generic sort helpers
+    (about 2 s of a cold start)."""
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if (not values[mid] > x) if right else (values[mid] < x):
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo

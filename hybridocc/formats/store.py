@@ -39,14 +39,14 @@ import time
 from pathlib import Path
 
 from ..errors import InputFileError, ParameterError
-from ..io import read_exr, read_json, write_json
+from ..io import file_digest, read_exr, read_json, write_json
 from ..io.atomic import fsync_dir, write_bytes_atomic
 from ..pipeline import RenderSettings
 from ..truth import TruthSettings
 from .oracle import load_export
 
 __all__ = ["STORE_FORMAT", "STORE_FORMAT_VERSION", "ENTRY_NAME", "Store", "StoreEntry", "entry_key",
-           "canonical_json", "file_sha256", "parse_entry_reference", "PARAMETER_ALIASES"]
+           "canonical_json", "parse_entry_reference", "PARAMETER_ALIASES"]
 
 STORE_FORMAT = "hybridocc-store"
 STORE_FORMAT_VERSION = 1
@@ -69,15 +69,6 @@ def canonical_json(obj):
 def entry_key(inputs):
     """SHA-256 (64 lowercase hex digits) of :func:`canonical_json` of an entry's inputs."""
     return hashlib.sha256(canonical_json(inputs).encode("ascii")).hexdigest()
-
-
-def file_sha256(path):
-    """SHA-256 of a file's bytes."""
-    h = hashlib.sha256()
-    with open(path, "rb") as handle:
-        for chunk in iter(lambda: handle.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
 
 
 def _is_key(text):
@@ -262,7 +253,7 @@ class Store:
             if not file.is_file():
                 return "damaged", f"{name} is missing"
             try:
-                if file_sha256(file) != digest:
+                if file_digest(file) != digest:
                     return "damaged", f"{name} does not match its recorded SHA-256"
             except OSError as exc:
                 return "damaged", f"{name} is unreadable ({exc.strerror})"
@@ -410,7 +401,7 @@ class Store:
         staging = self.staging_dir(key)
         try:
             meta = dict(meta, **writer(staging))
-            meta["files"] = {name: file_sha256(staging / name) for name in sorted(os.listdir(staging))
+            meta["files"] = {name: file_digest(staging / name) for name in sorted(os.listdir(staging))
                              if not name.startswith(".")}
             meta.update(format=ENTRY_FORMAT, key=key, written_utc=_now_utc())
             if entry_key(meta["inputs"]) != key:

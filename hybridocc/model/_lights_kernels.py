@@ -2,7 +2,7 @@
 import numpy as np
 from numba import prange
 
-from .._jit import ngjit_parallel
+from .._jit import ngjit_parallel, search_sorted
 
 
 @ngjit_parallel
@@ -24,13 +24,7 @@ def nearest_light(texels, sorted_lights, sorted_index, out):
     for m in prange(texels.shape[0]):
         tx, ty, tz = texels[m, 0], texels[m, 1], texels[m, 2]
         rt = np.sqrt(max(0.0, 1.0 - ty * ty))
-        start, hi = 0, n  # the first light with ly >= ty (a binary search written out: np.searchsorted
-        while start < hi:  # would compile NumPy's generic sort helpers, about 2 s of a cold start)
-            mid = (start + hi) >> 1
-            if ly_all[mid] < ty:
-                start = mid + 1
-            else:
-                hi = mid
+        start = search_sorted(ly_all, ty, 0, n, False)  # the first light with ly >= ty
         best = -np.inf
         best_index = n + 1
         for direction in range(2):

@@ -324,10 +324,20 @@ def draw_depth_map(tri, sx, sy, sz, all_valid, exact, fill_rule, depth, phase):
                 r0 += b0
                 r1 += b1
                 r2 += b2
-        elif col1 - col0 < SPAN_MIN_WIDTH:  # narrow: test every texel of the box
+        else:  # int64, texel by texel; wide boxes per row only on the columns that may pass
+            wide = col1 - col0 >= SPAN_MIN_WIDTH
+            i0 = 1.0 / np.float64(a0) if wide and a0 != 0 else 0.0
+            i1 = 1.0 / np.float64(a1) if wide and a1 != 0 else 0.0
+            i2 = 1.0 / np.float64(a2) if wide and a2 != 0 else 0.0
             for row in range(row0, row1 + 1):
-                v0, v1, v2 = r0, r1, r2
-                for col in range(col0, col1 + 1):
+                lo, hi = col0, col1
+                if wide:
+                    lo, hi = span_bound(r0, a0, o0, i0, col0, lo, hi)
+                    lo, hi = span_bound(r1, a1, o1, i1, col0, lo, hi)
+                    lo, hi = span_bound(r2, a2, o2, i2, col0, lo, hi)
+                d = lo - col0
+                v0, v1, v2 = r0 + a0 * d, r1 + a1 * d, r2 + a2 * d
+                for col in range(lo, hi + 1):
                     if ((v0 - o0) | (v1 - o1) | (v2 - o2)) >= 0:  # inside all three edges
                         if phase == PHASE_COVERAGE:
                             check += 1
@@ -338,31 +348,6 @@ def draw_depth_map(tri, sx, sy, sz, all_valid, exact, fill_rule, depth, phase):
                     v0 += a0
                     v1 += a1
                     v2 += a2
-                r0 += b0
-                r1 += b1
-                r2 += b2
-        else:  # wide: per row, only the columns that may pass
-            i0 = 1.0 / np.float64(a0) if a0 != 0 else 0.0
-            i1 = 1.0 / np.float64(a1) if a1 != 0 else 0.0
-            i2 = 1.0 / np.float64(a2) if a2 != 0 else 0.0
-            for row in range(row0, row1 + 1):
-                lo, hi = span_bound(r0, a0, o0, i0, col0, col0, col1)
-                lo, hi = span_bound(r1, a1, o1, i1, col0, lo, hi)
-                lo, hi = span_bound(r2, a2, o2, i2, col0, lo, hi)
-                if lo <= hi:
-                    d = lo - col0
-                    v0, v1, v2 = r0 + a0 * d, r1 + a1 * d, r2 + a2 * d
-                    for col in range(lo, hi + 1):
-                        if ((v0 - o0) | (v1 - o1) | (v2 - o2)) >= 0:
-                            if phase == PHASE_COVERAGE:
-                                check += 1
-                            else:
-                                z = depth_at(v0, v1, v2, s0, s1, s2)
-                                if z < depth[row, col]:
-                                    depth[row, col] = z
-                        v0 += a0
-                        v1 += a1
-                        v2 += a2
                 r0 += b0
                 r1 += b1
                 r2 += b2

@@ -6,7 +6,7 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
-from .._jit import mix64, ngjit, ngjit_parallel, unit_float
+from .._jit import mix64, ngjit, ngjit_parallel, search_sorted, unit_float
 
 #: hash counter base of the truth's random numbers ("TRUT")
 TRUTH_STREAM = 0x54525554
@@ -167,12 +167,7 @@ def find_stratum(cdf, guide, x, total):
     hi = guide[cell + 1] + 1
     if hi > n:
         hi = n
-    while lo < hi:  # invariant: the answer lies in [lo, hi]
-        mid = (lo + hi) // 2
-        if cdf[mid] > x:
-            hi = mid
-        else:
-            lo = mid + 1
+    lo = search_sorted(cdf, x, lo, hi, True)
     return lo if lo < n else n - 1
 
 
