@@ -6,13 +6,12 @@ samples, ``--lights`` lights, ``--resolution``^2 maps), fastest of ``--repeats``
 Shadow-map pass: the shadow kernel run with its ``phase`` argument stopping every triangle
 after one phase (hybridocc._raster_kernels.PHASE_*), on the same batches as a frame:
 
-* transform: every vertex transformed and snapped per light, no triangle visited;
-* span: + each triangle's corners gathered, its column span found;
-* set-up: + rows, rejection, area, edge functions and depth slopes;
-* coverage: + the exact coverage test of every candidate texel (counted, nothing written);
-* full: + depth computed and written (the real kernel).
+* set-up: every triangle's corners transformed and snapped, its box, area, edge functions and
+  depth slopes into records, SETUP_CHUNK triangles at a time (the vectorised loop), no texel visited;
+* sort: + each chunk's triangles listed by kind (empty, 1-4 rows, tall, wide, int64);
+* full: + every candidate texel tested, depth computed and written (the real kernel).
 
-The phases run interleaved (transform, span, ..., full, transform, ...) and each keeps its
+The phases run interleaved (set-up, sort, full, set-up, ...) and each keeps its
 fastest repeat, so a load that changes during the run disturbs them alike; the load average
 is recorded.  Writes ``benchmarks/results/profile.md`` and ``profile.json``.
 
@@ -54,11 +53,9 @@ def shadow_phases(lights, resolution, repeats):
     batch = default_batch_size(resolution, lights)
     K.drawable_triangles(scene.vertices, scene.faces)  # compile or load from the cache
     start = time.perf_counter()
-    tri = K.drawable_triangles(scene.vertices, scene.faces)
-    columns = K.vertex_columns(scene.vertices)
+    corners = K.triangle_corners(scene.vertices, K.drawable_triangles(scene.vertices, scene.faces))
     per_frame = time.perf_counter() - start
-    phases = {"transform": K.PHASE_TRANSFORM, "span": K.PHASE_SPAN, "set-up": K.PHASE_SETUP,
-              "coverage": K.PHASE_COVERAGE, "full": K.PHASE_FULL}
+    phases = {"set-up": K.PHASE_SETUP, "sort": K.PHASE_SORT, "full": K.PHASE_FULL}
     matrices = [np.ascontiguousarray(frames.matrices[s:s + batch]) for s in range(0, lights, batch)]
     maps = np.ones((batch, resolution, resolution), np.float32)
     checks = np.empty(batch, np.int64)
@@ -68,8 +65,8 @@ def shadow_phases(lights, resolution, repeats):
             elapsed = cpu = 0.0
             for m in matrices:
                 start, start_cpu = time.perf_counter(), cpu_seconds()
-                K.profile_depth_maps(columns, tri, m, np.arange(len(m)), K.worker_count(len(m)), K.FILL_TOP_LEFT, maps[:len(m)], phase,
-                                  checks[:len(m)])
+                K.profile_depth_maps(corners, m, np.arange(len(m)), K.worker_count(len(m)), K.FILL_TOP_LEFT,
+                                     maps[:len(m)], phase, checks[:len(m)])
                 elapsed += time.perf_counter() - start
                 cpu += cpu_seconds() - start_cpu
             if repeat:
@@ -116,7 +113,7 @@ def main():
         "The kernel stopped after each phase (cumulative time; the increment is the phase's cost), "
         "wall clock and CPU time (both threads; on a shared machine the steadier of the two: time spent "
         "waiting for a core does not count). "
-        f"Per frame, before any light: the drawable-triangle list (canonical corners) {per_frame * 1e3:.1f} ms.",
+        f"Per frame, before any light: the drawable triangles' canonical corners (9, T) {per_frame * 1e3:.1f} ms.",
         "",
         "| phase | cumulative wall s | phase wall s | cumulative CPU s | phase CPU s | CPU share | "
         "CPU ns per triangle-light |",

@@ -3,6 +3,7 @@
 Flags: ``njit`` (nopython), ``nogil=True, cache=True``, **no fastmath** (so LLVM may not reorder,
 contract or approximate floating-point operations) and ``error_model="numpy"`` (division by
 zero gives inf/nan instead of raising; kernels never divide by zero on validated input).
+``ngjit_distinct`` adds ``noalias`` to the array arguments of a few vectorised loops.
 
 Randomness: every random number in hybridocc is ``hash64(seed, a, b, c)`` for integer
 coordinates (a, b, c) -- e.g. (texel, light, sample) -- never a draw from a shared stream, so
@@ -12,13 +13,32 @@ bits, giving a float exactly representable in float32, in [0, 1).  See docs/spec
 """
 import numba as nb
 import numpy as np
+from numba.core.compiler import CompilerBase, DefaultPassBuilder
 
 JIT_OPTIONS = dict(nogil=True, cache=True, fastmath=False, error_model="numpy")
+
+
+class _DistinctArraysCompiler(CompilerBase):
+    """Numba's nopython pipeline with every array argument marked ``noalias`` (the flag Numba
+    sets itself for the bodies of ``prange`` loops whose arrays it proved distinct).
+
+    Without it LLVM must assume that a store into one argument may change another, and does not
+    vectorise a loop that gathers through indices or writes many output rows.  The attribute
+    changes no arithmetic (fastmath stays off), only what the optimiser may assume about
+    memory, so it is correct exactly when no two array arguments overlap."""
+
+    def define_pipelines(self):
+        self.state.flags.noalias = True
+        return [DefaultPassBuilder.define_nopython_pipeline(self.state)]
+
 
 #: decorator for serial kernels and helpers
 ngjit = nb.njit(**JIT_OPTIONS)
 #: decorator for kernels whose ``prange`` runs over independent outputs (rows, lights)
 ngjit_parallel = nb.njit(parallel=True, **JIT_OPTIONS)
+#: decorator for serial loops meant to vectorise, whose array arguments never overlap
+#: (callers must pass distinct arrays: overlapping ones would give undefined results)
+ngjit_distinct = nb.njit(pipeline_class=_DistinctArraysCompiler, **JIT_OPTIONS)
 
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
 _M1 = np.uint64(0xBF58476D1CE4E5B9)

@@ -22,7 +22,7 @@ import numba as nb
 import numpy as np
 from numba import prange
 
-from .._jit import JIT_OPTIONS, ngjit, ngjit_parallel
+from .._jit import JIT_OPTIONS, ngjit, ngjit_distinct, ngjit_parallel
 from ..errors import ParameterError
 
 SUBPIXEL_BITS = 8
@@ -192,165 +192,277 @@ def drawable_triangles(vertices, faces):
     return tri
 
 
+def triangle_corners(vertices, tri):
+    """(9, T) float32 world positions x0 y0 z0 x1 y1 z1 x2 y2 z2 of the canonical corners tri
+    (T, 3) (:func:`drawable_triangles`) of vertices (V, 3) float32: what the set-up of every
+    light reads, made once per frame (one contiguous row per coordinate, so that the set-up
+    loop loads them as vectors instead of gathering vertices through indices)."""
+    corners = np.asarray(vertices, np.float32)[tri]  # (T, 3 corners, 3 coordinates)
+    return np.ascontiguousarray(corners.reshape(len(tri), 9).T)
+
+
 #: the shadow-map rows drawn as one vector of this many texels (:func:`draw_depth_map`)
 VECTOR_LANES = 8
 #: snapped |X|, |Y| up to this (2^24, i.e. 65536 texels) keep every edge function of a texel
 #: centre in a map (R <= 8192) below 2^51, so float64 evaluates it exactly
 FLOAT_EXACT_SNAP = 2.0 ** 24 / SUBPIXELS
-
-
-def vertex_columns(vertices):
-    """(3, V) float64 x, y and z rows of vertices (V, 3) (their values exactly: float32 scenes
-    convert without rounding): what :func:`light_vertices` reads (one contiguous row per
-    coordinate, so its loop vectorises), made once per frame."""
-    return np.ascontiguousarray(np.asarray(vertices).T, np.float64)
+#: triangles set up at a time (:func:`set_up_triangles`): their records stay in L1
+SETUP_CHUNK = 128
+#: rows of the int64 record of a triangle: its kind, the first column of its window, its box,
+#: and per edge the value at (first, row0), the steps per column and row, the ownership bias
+REC_KIND, REC_FIRST, REC_ROW0, REC_ROW1, REC_COL0, REC_COL1 = 0, 1, 2, 3, 4, 5
+REC_R, REC_A, REC_B, REC_O = 6, 9, 12, 15
+INT_RECORD = 18
+#: rows of the float64 record: the three depth slopes z_k / A, then R, A, B, O as float64
+FREC_S, FREC_R, FREC_A, FREC_B, FREC_O = 0, 3, 6, 9, 12
+FLOAT_RECORD = 15
+#: triangle kinds: nothing to draw; 1 .. SHORT_ROWS: one window of VECTOR_LANES columns, that
+#: many rows; a taller box in one window; an exact box wider than one window; any box of a
+#: triangle beyond FLOAT_EXACT_SNAP (texel by texel in int64)
+KIND_SKIP = 0
+SHORT_ROWS = 4
+KIND_TALL = SHORT_ROWS + 1
+KIND_WIDE = SHORT_ROWS + 2
+KIND_INT64 = SHORT_ROWS + 3
+N_KINDS = SHORT_ROWS + 4
 
 
 @ngjit
-def light_vertices(columns, matrices, b, limit, sx, sy, sz):
-    """Transform and snap every vertex for light b: sx, sy (V,) int32 snapped texel position
-    (|X|, |Y| <= 256 x 64 x 8192 = 2^27 fit in int32), sz (V,) float64 depth; columns (3, V)
-    from :func:`vertex_columns`.  A vertex outside the guard |x|, |y| <= limit (or NaN) gets
-    X = INVALID_SNAP.  Returns (all inside the guard, all within FLOAT_EXACT_SNAP)."""
-    m00, m01, m02, m03 = matrices[b, 0, 0], matrices[b, 0, 1], matrices[b, 0, 2], matrices[b, 0, 3]
-    m10, m11, m12, m13 = matrices[b, 1, 0], matrices[b, 1, 1], matrices[b, 1, 2], matrices[b, 1, 3]
-    m20, m21, m22, m23 = matrices[b, 2, 0], matrices[b, 2, 1], matrices[b, 2, 2], matrices[b, 2, 3]
-    outside = far = False
-    for i in range(columns.shape[1]):  # snap once per vertex: shared edges stay identical
-        x, y, z = columns[0, i], columns[1, i], columns[2, i]
-        tx = affine(m00, m01, m02, m03, x, y, z)
-        ty = affine(m10, m11, m12, m13, x, y, z)
-        sz[i] = affine(m20, m21, m22, m23, x, y, z)
-        ok = (abs(tx) <= limit) & (abs(ty) <= limit)  # False for nan too
-        outside |= ~ok
-        far |= (abs(tx) > FLOAT_EXACT_SNAP) | (abs(ty) > FLOAT_EXACT_SNAP)
-        # clamped first, so that no out-of-range float is converted; the select then decides
-        sx[i] = np.int32(snap(min(max(tx, -limit), limit))) if ok else INVALID_SNAP
-        sy[i] = np.int32(snap(min(max(ty, -limit), limit))) if ok else 0
-    return not outside, not far
-
-
-#: how far :func:`draw_depth_map` goes (the benchmark's phase profile stops it early)
-PHASE_TRANSFORM = 0  # vertices transformed and snapped, no triangle visited
-PHASE_SPAN = 1  # corners gathered, column span found
-PHASE_SETUP = 2  # + rows, area, edge functions and depth slopes
-PHASE_COVERAGE = 3  # + the coverage test of every candidate texel (nothing written)
-PHASE_FULL = 4  # + depth computed and written: the real thing
+def snap_clamped(value, limit):
+    """:func:`snap` of value clamped to [-limit, limit] (so that no out-of-range float is
+    converted; a corner beyond the guard is dropped anyway)."""
+    return snap(min(max(value, -limit), limit))
 
 
 @nb.njit(inline="always", **JIT_OPTIONS)
-def draw_depth_map(tri, sx, sy, sz, all_valid, exact, fill_rule, depth, phase):
-    """Draw the triangles tri (T, 3) (canonical corners) of one light into depth (R, R), given
-    its snapped vertices (:func:`light_vertices`); ``phase`` < PHASE_FULL stops each triangle
-    after that phase and returns a checksum instead (for the profile only).
+def store_edge(ints, floats, k, i, r, a, b, o):
+    """Edge k of triangle i into its records (int64, and float64 for the vector rows)."""
+    ints[(REC_R + k) * SETUP_CHUNK + i], ints[(REC_A + k) * SETUP_CHUNK + i] = r, a
+    ints[(REC_B + k) * SETUP_CHUNK + i], ints[(REC_O + k) * SETUP_CHUNK + i] = b, o
+    floats[(FREC_R + k) * SETUP_CHUNK + i], floats[(FREC_A + k) * SETUP_CHUNK + i] = np.float64(r), np.float64(a)
+    floats[(FREC_B + k) * SETUP_CHUNK + i], floats[(FREC_O + k) * SETUP_CHUNK + i] = np.float64(b), np.float64(o)
 
-    Every box at most VECTOR_LANES wide (about 98 % of them) is drawn row by row as one
-    vector of texel centres: the window of VECTOR_LANES columns that holds the box (shifted
-    left at the map's right border; centres outside the box are outside the triangle, so the
-    test rejects them) is tested and depth-written without a branch.  There the edge
-    functions are evaluated in float64, which is exact when ``exact`` (all |X|, |Y| <=
-    FLOAT_EXACT_SNAP; always, for fitted frames): then every value is an integer below
-    2^51, and the float64 values are those section 6 converts.  Other boxes (and every box of
-    a light that is not ``exact``) test each texel in int64 with one branch: a centre is
-    inside when the sign bit of ``(E_0 - bias_0) | (E_1 - bias_1) | (E_2 - bias_2)`` is clear;
-    wide boxes (long slivers seen by grazing lights) only on the columns :func:`span_bound`
-    leaves.  The triangle loop is written out here (no call, no array argument per triangle:
-    this loop is the hot spot of a frame).
-    """
-    r_map = depth.shape[1]
-    last_row, last_col = depth.shape[0] - 1, r_map - 1
-    flat = depth.reshape(-1)
-    # a trip count known only at run time: LLVM's loop vectoriser then turns the lane loop into
-    # one vector (a constant 8 would be unrolled into scalar code, Numba leaves the SLP
-    # vectoriser off); maps narrower than 8 texels use one window of their whole width
-    lanes = min(VECTOR_LANES, r_map)
-    check = np.int64(0)
-    for t in range(tri.shape[0]):
-        c0, c1, c2 = tri[t, 0], tri[t, 1], tri[t, 2]
-        x0, y0 = np.int64(sx[c0]), np.int64(sy[c0])
-        x1, y1 = np.int64(sx[c1]), np.int64(sy[c1])
-        x2, y2 = np.int64(sx[c2]), np.int64(sy[c2])
-        if not all_valid and (x0 == INVALID_SNAP or x1 == INVALID_SNAP or x2 == INVALID_SNAP):
-            continue
-        col0, col1 = pixel_span(min(x0, x1, x2), max(x0, x1, x2), 0, last_col)
-        if phase == PHASE_SPAN:
-            check += col1 - col0
-            continue
-        if col0 > col1:
-            continue  # no texel centre column inside the bounding box
-        row0, row1 = pixel_span(min(y0, y1, y2), max(y0, y1, y2), 0, last_row)
-        if row0 > row1:
-            continue
+
+@ngjit_distinct
+def set_up_triangles(corners, start, count, matrix, limit, exact_limit, lanes, last_row, last_col,
+                     fill_rule, ints, floats):
+    """Sections 3-6 for triangles start .. start+count-1 of corners (9, T)
+    (:func:`triangle_corners`) under one light's matrix (3, 4) -- transform, snap, box, area,
+    orientation, edge functions, depth slopes -- into the records ints (INT_RECORD x
+    SETUP_CHUNK) int64 and floats (FLOAT_RECORD x SETUP_CHUNK) float64 (field f of triangle i
+    at ``f * SETUP_CHUNK + i``).  Straight-line code with selects: LLVM vectorises the loop.
+
+    Kinds: KIND_SKIP for a corner outside |x|, |y| <= limit (or NaN), a box without texel
+    centres or a zero area; KIND_INT64 for a corner beyond exact_limit; else by the box."""
+    m00, m01, m02, m03 = matrix[0, 0], matrix[0, 1], matrix[0, 2], matrix[0, 3]
+    m10, m11, m12, m13 = matrix[1, 0], matrix[1, 1], matrix[1, 2], matrix[1, 3]
+    m20, m21, m22, m23 = matrix[2, 0], matrix[2, 1], matrix[2, 2], matrix[2, 3]
+    for i in range(count):
+        t = np.uint64(start + i)  # unsigned: contiguous vector loads, no negative-index select
+        u, v, w = np.float64(corners[0, t]), np.float64(corners[1, t]), np.float64(corners[2, t])
+        tx0, ty0 = affine(m00, m01, m02, m03, u, v, w), affine(m10, m11, m12, m13, u, v, w)
+        z0 = affine(m20, m21, m22, m23, u, v, w)
+        u, v, w = np.float64(corners[3, t]), np.float64(corners[4, t]), np.float64(corners[5, t])
+        tx1, ty1 = affine(m00, m01, m02, m03, u, v, w), affine(m10, m11, m12, m13, u, v, w)
+        z1 = affine(m20, m21, m22, m23, u, v, w)
+        u, v, w = np.float64(corners[6, t]), np.float64(corners[7, t]), np.float64(corners[8, t])
+        tx2, ty2 = affine(m00, m01, m02, m03, u, v, w), affine(m10, m11, m12, m13, u, v, w)
+        z2 = affine(m20, m21, m22, m23, u, v, w)
+        reach = max(max(max(abs(tx0), abs(ty0)), max(abs(tx1), abs(ty1))), max(abs(tx2), abs(ty2)))
+        valid = ((abs(tx0) <= limit) & (abs(ty0) <= limit) & (abs(tx1) <= limit)  # False for NaN
+                 & (abs(ty1) <= limit) & (abs(tx2) <= limit) & (abs(ty2) <= limit))
+        x0, y0 = snap_clamped(tx0, limit), snap_clamped(ty0, limit)
+        x1, y1 = snap_clamped(tx1, limit), snap_clamped(ty1, limit)
+        x2, y2 = snap_clamped(tx2, limit), snap_clamped(ty2, limit)
+        col0, col1 = pixel_span(min(x0, min(x1, x2)), max(x0, max(x1, x2)), 0, last_col)
+        row0, row1 = pixel_span(min(y0, min(y1, y2)), max(y0, max(y1, y2)), 0, last_row)
         area = (x1 - x0) * (y2 - y0) - (y1 - y0) * (x2 - x0)
-        if area == 0:
-            continue  # zero-area (including collinear after snapping): covers nothing
-        z0, z1, z2 = sz[c0], sz[c1], sz[c2]
         neg = area < 0  # orient so that the area is positive: swap corners 1 and 2
         x1, x2 = (x2, x1) if neg else (x1, x2)
         y1, y2 = (y2, y1) if neg else (y1, y2)
         z1, z2 = (z2, z1) if neg else (z1, z2)
         area = -area if neg else area
-        vector = exact & (col1 - col0 < lanes)
-        first = min(col0, r_map - lanes) if vector else col0  # the window's first column
-        cx = np.int64(first) * SUBPIXELS + HALF_PIXEL  # first texel centre, fixed point
-        cy = np.int64(row0) * SUBPIXELS + HALF_PIXEL
+        exact = reach <= exact_limit
+        narrow = exact & (col1 - col0 < lanes)
+        first = min(col0, last_col + 1 - lanes) if narrow else col0  # the window's first column
+        cx = first * SUBPIXELS + HALF_PIXEL
+        cy = row0 * SUBPIXELS + HALF_PIXEL
         a0, b0, r0, o0 = edge_setup(x1, y1, x2, y2, cx, cy, fill_rule)  # opposite corner 0
         a1, b1, r1, o1 = edge_setup(x2, y2, x0, y0, cx, cy, fill_rule)
         a2, b2, r2, o2 = edge_setup(x0, y0, x1, y1, cx, cy, fill_rule)
-        fa = np.float64(area)
-        s0, s1, s2 = z0 / fa, z1 / fa, z2 / fa
+        rows = row1 - row0 + 1
+        kind = (rows if rows <= SHORT_ROWS else KIND_TALL) if narrow else (KIND_WIDE if exact else KIND_INT64)
+        drawn = valid & (col0 <= col1) & (row0 <= row1) & (area != 0)
+        ints[REC_KIND * SETUP_CHUNK + i] = kind if drawn else KIND_SKIP
+        ints[REC_FIRST * SETUP_CHUNK + i] = first
+        ints[REC_ROW0 * SETUP_CHUNK + i] = row0
+        ints[REC_ROW1 * SETUP_CHUNK + i] = row1
+        ints[REC_COL0 * SETUP_CHUNK + i] = col0
+        ints[REC_COL1 * SETUP_CHUNK + i] = col1
+        store_edge(ints, floats, 0, i, r0, a0, b0, o0)
+        store_edge(ints, floats, 1, i, r1, a1, b1, o1)
+        store_edge(ints, floats, 2, i, r2, a2, b2, o2)
+        fa = np.float64(area)  # zero only for skipped triangles (error_model numpy: no raise)
+        floats[FREC_S * SETUP_CHUNK + i] = z0 / fa
+        floats[(FREC_S + 1) * SETUP_CHUNK + i] = z1 / fa
+        floats[(FREC_S + 2) * SETUP_CHUNK + i] = z2 / fa
+
+
+@nb.njit(inline="always", **JIT_OPTIONS)
+def field(record, row, i):
+    """Field ``row`` of triangle i (unsigned, so no negative-index select) of a record."""
+    return record[np.uint64(row * SETUP_CHUNK) + i]
+
+
+@nb.njit(inline="always", **JIT_OPTIONS)
+def draw_window_rows(flat, r_map, lanes, floats, i, row0, rows, first):
+    """Rows row0 .. row0+rows-1 of triangle i in one window of ``lanes`` columns from ``first``,
+    each row one vector: the edge functions ``r + a j`` in float64 (exact integers, section 10),
+    the depth by section 6's rounding, and a blend instead of a branch per texel."""
+    f0, f1, f2 = field(floats, FREC_R, i), field(floats, FREC_R + 1, i), field(floats, FREC_R + 2, i)
+    a0, a1, a2 = field(floats, FREC_A, i), field(floats, FREC_A + 1, i), field(floats, FREC_A + 2, i)
+    b0, b1, b2 = field(floats, FREC_B, i), field(floats, FREC_B + 1, i), field(floats, FREC_B + 2, i)
+    o0, o1, o2 = field(floats, FREC_O, i), field(floats, FREC_O + 1, i), field(floats, FREC_O + 2, i)
+    s0, s1, s2 = field(floats, FREC_S, i), field(floats, FREC_S + 1, i), field(floats, FREC_S + 2, i)
+    base = np.uint64(row0 * r_map + first)  # unsigned: no negative-index wrap per lane
+    for _ in range(rows):
+        # a trip count known only at run time: LLVM's loop vectoriser turns this loop into one
+        # vector (a constant 8 would be unrolled into scalar code: Numba turns the SLP vectoriser off)
+        for j in range(lanes):
+            fj = np.float64(j)
+            v0, v1, v2 = f0 + a0 * fj, f1 + a1 * fj, f2 + a2 * fj  # E_k, exact
+            z = np.float32((v0 * s0 + v1 * s1) + v2 * s2)  # depth_at's rounding
+            k = base + np.uint64(j)
+            old = flat[k]
+            flat[k] = z if (v0 >= o0) & (v1 >= o1) & (v2 >= o2) & (z < old) else old
+        base += np.uint64(r_map)
+        f0 += b0  # exact: every value is an integer below 2^51
+        f1 += b1
+        f2 += b2
+
+
+@ngjit
+def draw_window_lists(flat, r_map, lanes, ints, floats, lists, counts):
+    """Every triangle of kinds 1 .. KIND_TALL of a chunk (lists, counts from
+    :func:`list_kinds`), kind by kind, so that the row count of the next triangle is
+    predictable: it is the kind itself up to SHORT_ROWS.  One call per chunk (a call per
+    triangle would update the arrays' reference counts each time)."""
+    for kind in range(1, KIND_TALL + 1):
+        for q in range(counts[kind]):
+            i = np.uint64(lists[kind * SETUP_CHUNK + q])
+            row0 = field(ints, REC_ROW0, i)
+            rows = kind if kind <= SHORT_ROWS else field(ints, REC_ROW1, i) - row0 + 1
+            draw_window_rows(flat, r_map, lanes, floats, i, row0, rows, field(ints, REC_FIRST, i))
+
+
+@nb.njit(inline="always", **JIT_OPTIONS)
+def draw_box(flat, r_map, lanes, ints, floats, i, windows):
+    """Triangle i texel by texel in int64 (``windows`` False: one branch per texel, a centre is
+    inside when the sign bit of ``(E_0 - o_0) | (E_1 - o_1) | (E_2 - o_2)`` is clear), or
+    (``windows``: exact triangles) in windows of ``lanes`` columns as in
+    :func:`draw_window_rows`; boxes of SPAN_MIN_WIDTH columns or more only on the columns
+    :func:`span_bound` leaves in each row."""
+    row0, row1 = field(ints, REC_ROW0, i), field(ints, REC_ROW1, i)
+    col0, col1 = field(ints, REC_COL0, i), field(ints, REC_COL1, i)
+    r0, r1, r2 = field(ints, REC_R, i), field(ints, REC_R + 1, i), field(ints, REC_R + 2, i)
+    a0, a1, a2 = field(ints, REC_A, i), field(ints, REC_A + 1, i), field(ints, REC_A + 2, i)
+    b0, b1, b2 = field(ints, REC_B, i), field(ints, REC_B + 1, i), field(ints, REC_B + 2, i)
+    o0, o1, o2 = field(ints, REC_O, i), field(ints, REC_O + 1, i), field(ints, REC_O + 2, i)
+    fa0, fa1, fa2 = field(floats, FREC_A, i), field(floats, FREC_A + 1, i), field(floats, FREC_A + 2, i)
+    fo0, fo1, fo2 = field(floats, FREC_O, i), field(floats, FREC_O + 1, i), field(floats, FREC_O + 2, i)
+    s0, s1, s2 = field(floats, FREC_S, i), field(floats, FREC_S + 1, i), field(floats, FREC_S + 2, i)
+    wide = col1 - col0 >= SPAN_MIN_WIDTH
+    i0 = 1.0 / fa0 if wide and a0 != 0 else 0.0
+    i1 = 1.0 / fa1 if wide and a1 != 0 else 0.0
+    i2 = 1.0 / fa2 if wide and a2 != 0 else 0.0
+    row_start = np.uint64(row0 * r_map)
+    for _ in range(row0, row1 + 1):
+        lo, hi = col0, col1
+        if wide:
+            lo, hi = span_bound(r0, a0, o0, i0, col0, lo, hi)
+            lo, hi = span_bound(r1, a1, o1, i1, col0, lo, hi)
+            lo, hi = span_bound(r2, a2, o2, i2, col0, lo, hi)
+        if windows:  # draw_window_rows' lane loop written out (a shared inline helper: +2-3 s compile)
+            for left in range(lo, hi + 1, lanes):
+                first = min(left, r_map - lanes)  # at the right border windows overlap: min is idempotent
+                d = first - col0
+                f0, f1, f2 = np.float64(r0 + a0 * d), np.float64(r1 + a1 * d), np.float64(r2 + a2 * d)
+                base = row_start + np.uint64(first)
+                for j in range(lanes):
+                    fj = np.float64(j)
+                    v0, v1, v2 = f0 + fa0 * fj, f1 + fa1 * fj, f2 + fa2 * fj
+                    z = np.float32((v0 * s0 + v1 * s1) + v2 * s2)
+                    k = base + np.uint64(j)
+                    old = flat[k]
+                    flat[k] = z if (v0 >= fo0) & (v1 >= fo1) & (v2 >= fo2) & (z < old) else old
+        else:
+            d = lo - col0
+            v0, v1, v2 = r0 + a0 * d, r1 + a1 * d, r2 + a2 * d
+            for col in range(lo, hi + 1):
+                if ((v0 - o0) | (v1 - o1) | (v2 - o2)) >= 0:  # inside all three edges
+                    z = depth_at(v0, v1, v2, s0, s1, s2)
+                    k = row_start + np.uint64(col)
+                    if z < flat[k]:
+                        flat[k] = z
+                v0 += a0
+                v1 += a1
+                v2 += a2
+        row_start += np.uint64(r_map)
+        r0 += b0
+        r1 += b1
+        r2 += b2
+
+
+@ngjit
+def draw_box_lists(flat, r_map, lanes, ints, floats, lists, counts):
+    """Every triangle of kinds KIND_WIDE (windows) and KIND_INT64 of a chunk (:func:`draw_box`)."""
+    for kind in range(KIND_WIDE, KIND_INT64 + 1):
+        for q in range(counts[kind]):
+            draw_box(flat, r_map, lanes, ints, floats, np.uint64(lists[kind * SETUP_CHUNK + q]), kind == KIND_WIDE)
+
+
+@ngjit
+def list_kinds(ints, n, lists, counts):
+    """Triangles 0 .. n-1 of a chunk listed by kind: lists (N_KINDS x SETUP_CHUNK) int32, the
+    first counts[k] entries of row k (a counting sort without branches)."""
+    counts[:] = 0
+    for i in range(n):
+        kind = ints[REC_KIND * SETUP_CHUNK + i]
+        lists[kind * SETUP_CHUNK + counts[kind]] = i
+        counts[kind] += 1
+
+
+#: how far :func:`draw_depth_map` goes (the benchmark's phase profile stops it early)
+PHASE_SETUP = 0  # every triangle transformed, snapped and set up (no texel visited)
+PHASE_SORT = 1  # + the triangles listed by kind
+PHASE_FULL = 2  # + every texel tested and written: the real thing
+
+
+@nb.njit(inline="always", **JIT_OPTIONS)
+def draw_depth_map(corners, matrix, limit, exact_limit, fill_rule, depth, ints, floats, lists, counts, phase):
+    """Draw the triangles corners (9, T) (:func:`triangle_corners`) of one light (matrix (3, 4))
+    into depth (R, R), SETUP_CHUNK at a time: set them up (:func:`set_up_triangles`, vectorised),
+    list them by kind (:func:`list_kinds`), then draw the lists (:func:`draw_window_lists`,
+    :func:`draw_box_lists`).  Drawing order does not change a depth map (section 10).
+    ``phase`` < PHASE_FULL stops each chunk after that phase and returns a checksum instead
+    (for the profile only)."""
+    r_map = depth.shape[1]
+    flat = depth.reshape(-1)
+    lanes = min(VECTOR_LANES, r_map)  # maps narrower than 8 texels: one window of their width
+    check = np.int64(0)
+    for start in range(0, corners.shape[1], SETUP_CHUNK):
+        n = min(SETUP_CHUNK, corners.shape[1] - start)
+        set_up_triangles(corners, start, n, matrix, limit, exact_limit, lanes, depth.shape[0] - 1, r_map - 1,
+                         fill_rule, ints, floats)
         if phase == PHASE_SETUP:
-            check += (r0 + r1 + r2) + np.int64(s0 + s1 + s2)
+            check += ints[n - 1]
             continue
-        if vector:
-            fa0, fa1, fa2 = np.float64(a0), np.float64(a1), np.float64(a2)
-            fo0, fo1, fo2 = np.float64(o0), np.float64(o1), np.float64(o2)
-            base = np.uint64(row0 * r_map + first)  # unsigned: no negative-index wrap per lane
-            for row in range(row0, row1 + 1):
-                f0, f1, f2 = np.float64(r0), np.float64(r1), np.float64(r2)
-                if phase == PHASE_COVERAGE:
-                    for j in range(lanes):
-                        fj = np.float64(j)
-                        check += (f0 + fa0 * fj >= fo0) & (f1 + fa1 * fj >= fo1) & (f2 + fa2 * fj >= fo2)
-                else:
-                    for j in range(lanes):
-                        fj = np.float64(j)
-                        v0, v1, v2 = f0 + fa0 * fj, f1 + fa1 * fj, f2 + fa2 * fj  # E_k, exact
-                        z = np.float32((v0 * s0 + v1 * s1) + v2 * s2)  # depth_at's rounding
-                        k = base + np.uint64(j)
-                        old = flat[k]
-                        flat[k] = z if (v0 >= fo0) & (v1 >= fo1) & (v2 >= fo2) & (z < old) else old
-                base += np.uint64(r_map)
-                r0 += b0
-                r1 += b1
-                r2 += b2
-        else:  # int64, texel by texel; wide boxes per row only on the columns that may pass
-            wide = col1 - col0 >= SPAN_MIN_WIDTH
-            i0 = 1.0 / np.float64(a0) if wide and a0 != 0 else 0.0
-            i1 = 1.0 / np.float64(a1) if wide and a1 != 0 else 0.0
-            i2 = 1.0 / np.float64(a2) if wide and a2 != 0 else 0.0
-            for row in range(row0, row1 + 1):
-                lo, hi = col0, col1
-                if wide:
-                    lo, hi = span_bound(r0, a0, o0, i0, col0, lo, hi)
-                    lo, hi = span_bound(r1, a1, o1, i1, col0, lo, hi)
-                    lo, hi = span_bound(r2, a2, o2, i2, col0, lo, hi)
-                d = lo - col0
-                v0, v1, v2 = r0 + a0 * d, r1 + a1 * d, r2 + a2 * d
-                for col in range(lo, hi + 1):
-                    if ((v0 - o0) | (v1 - o1) | (v2 - o2)) >= 0:  # inside all three edges
-                        if phase == PHASE_COVERAGE:
-                            check += 1
-                        else:
-                            z = depth_at(v0, v1, v2, s0, s1, s2)
-                            if z < depth[row, col]:
-                                depth[row, col] = z
-                    v0 += a0
-                    v1 += a1
-                    v2 += a2
-                r0 += b0
-                r1 += b1
-                r2 += b2
+        list_kinds(ints, n, lists, counts)
+        if phase == PHASE_SORT:
+            check += counts[KIND_SKIP]
+            continue
+        draw_window_lists(flat, r_map, lanes, ints, floats, lists, counts)
+        draw_box_lists(flat, r_map, lanes, ints, floats, lists, counts)
     return check
 
 
@@ -361,60 +473,60 @@ def worker_count(n):
 
 
 @nb.njit(inline="always", **JIT_OPTIONS)
-def deal_lights(columns, tri, matrices, order, workers, fill_rule, maps, phase, checks):
+def deal_lights(corners, matrices, order, workers, fill_rule, exact_limit, maps, phase, checks):
     """The body of :func:`draw_depth_maps` and :func:`profile_depth_maps` (inlined, so that the
-    first compiles with its phase a constant: a third less to compile)."""
-    nv = columns.shape[1]
+    first compiles with its phase a constant)."""
     limit = GUARD_BAND * maps.shape[1]
-    snapped = np.empty((workers, 2, nv), np.int32)
-    depths = np.empty((workers, nv))
+    ints = np.empty((workers, INT_RECORD * SETUP_CHUNK), np.int64)
+    floats = np.empty((workers, FLOAT_RECORD * SETUP_CHUNK))
+    lists = np.empty((workers, N_KINDS * SETUP_CHUNK), np.int32)
+    counts = np.empty((workers, N_KINDS), np.int64)
     for w in prange(workers):
-        sx, sy, sz = snapped[w, 0], snapped[w, 1], depths[w]
         for k in range(w, order.shape[0], workers):
             b = order[k]
             maps[b] = 1.0
-            all_valid, exact = light_vertices(columns, matrices, b, limit, sx, sy, sz)
-            if phase == PHASE_TRANSFORM:
-                checks[b] = all_valid
-            else:
-                checks[b] = draw_depth_map(tri, sx, sy, sz, all_valid, exact, fill_rule, maps[b], phase)
+            checks[b] = draw_depth_map(corners, matrices[b], limit, exact_limit, fill_rule, maps[b],
+                                       ints[w], floats[w], lists[w], counts[w], phase)
 
 
 @ngjit_parallel
-def draw_depth_maps(columns, tri, matrices, order, workers, fill_rule, maps):
-    """Orthographic depth maps of the drawable triangles tri (:func:`drawable_triangles`) of
-    the vertices columns (3, V) (:func:`vertex_columns`), one per light; see
-    :func:`rasterize_depth_maps`.  Worker w (one per thread, :func:`worker_count`) draws the
-    lights order[w], order[w + workers], ... in turn, each map serially: dealt out round-robin,
-    so that runs of costly (grazing) lights are shared, into its own set of snapped vertices
-    (allocated once per call: allocating them per light made the threads queue for the
-    allocator and its page faults).  Each worker clears its map to 1 just before drawing it
-    (while it is in that core's cache), so maps may arrive uninitialised."""
-    deal_lights(columns, tri, matrices, order, workers, fill_rule, maps, PHASE_FULL, np.empty(maps.shape[0], np.int64))
+def draw_depth_maps(corners, matrices, order, workers, fill_rule, exact_limit, maps):
+    """Orthographic depth maps of the triangles corners (9, T) (:func:`triangle_corners`), one
+    per light; see :func:`rasterize_depth_maps`.  Worker w (one per thread,
+    :func:`worker_count`) draws the lights order[w], order[w + workers], ... in turn, each map
+    serially: dealt out round-robin, so that runs of costly (grazing) lights are shared, with
+    its own records (allocated once per call: allocating per light made the threads queue for
+    the allocator).  Each worker clears its map to 1 just before drawing it (while it is in
+    that core's cache), so maps may arrive uninitialised.  exact_limit: FLOAT_EXACT_SNAP, or
+    less to send more triangles down the int64 path (a negative value: all of them; the tests
+    compare the two)."""
+    deal_lights(corners, matrices, order, workers, fill_rule, exact_limit, maps, PHASE_FULL,
+                np.empty(maps.shape[0], np.int64))
 
 
 @ngjit_parallel
-def profile_depth_maps(columns, tri, matrices, order, workers, fill_rule, maps, phase, checks):
+def profile_depth_maps(corners, matrices, order, workers, fill_rule, maps, phase, checks):
     """:func:`draw_depth_maps` stopped after ``phase`` (benchmarks/profile_shadow.py); checks
     (B,) int64 receives each map's checksum of that phase."""
-    deal_lights(columns, tri, matrices, order, workers, fill_rule, maps, phase, checks)
+    deal_lights(corners, matrices, order, workers, fill_rule, FLOAT_EXACT_SNAP, maps, phase, checks)
 
 
-def rasterize_depth_maps(vertices, faces, matrices, fill_rule, maps):
+def rasterize_depth_maps(vertices, faces, matrices, fill_rule, maps, exact_limit=FLOAT_EXACT_SNAP):
     """Orthographic depth maps, one per light, lights in parallel (each map drawn serially).
 
     vertices (V, 3) float32, faces (F, 3) int32, matrices (B, 3, 4) float64 world ->
     (x_texel, y_texel, depth); maps (B, R, R) float32, cleared to 1 by the kernel.  No clipping:
     a triangle with a corner outside |x|, |y| <= 64 R (never, for frames fitted to the scene)
     is dropped, which keeps every edge function inside int64.  (Callers drawing several
-    batches of one scene call :func:`drawable_triangles` and :func:`vertex_columns` once and
+    batches of one scene call :func:`drawable_triangles` and :func:`triangle_corners` once and
     :func:`draw_depth_maps` per batch.)
     """
     if not maps.flags.c_contiguous:  # the vector rows address each map as R x R contiguous texels
         raise ParameterError("shadow maps must be one C-contiguous (B, R, R) float32 array")
     n = maps.shape[0]
-    draw_depth_maps(vertex_columns(vertices), drawable_triangles(vertices, faces), matrices, np.arange(n),
-                    worker_count(n), fill_rule, maps)
+    corners = triangle_corners(vertices, drawable_triangles(vertices, faces))
+    draw_depth_maps(corners, np.ascontiguousarray(matrices, np.float64), np.arange(n), worker_count(n), fill_rule,
+                    float(exact_limit), maps)
 
 
 # --------------------------------------------------------------------------- G-buffer

@@ -126,8 +126,8 @@ def render_shadow_maps(scene, frames, indices=None, *, fill_rule="top-left"):
 
 
 def _frame_geometry(scene):
-    """What every light of a frame shares: the vertex columns and the drawable triangles."""
-    return K.vertex_columns(scene.vertices), K.drawable_triangles(scene.vertices, scene.faces)
+    """What every light of a frame shares: the corners (9, T) of its drawable triangles."""
+    return K.triangle_corners(scene.vertices, K.drawable_triangles(scene.vertices, scene.faces))
 
 
 def _draw(geometry, frames, indices, fill_code, maps=None):
@@ -137,9 +137,8 @@ def _draw(geometry, frames, indices, fill_code, maps=None):
     maps = np.empty((len(indices), r, r), np.float32) if maps is None else maps
     if not maps.flags.c_contiguous:  # the kernel addresses each map as R x R contiguous texels
         raise ParameterError("shadow maps must be one C-contiguous (B, R, R) float32 array")
-    columns, triangles = geometry
-    K.draw_depth_maps(columns, triangles, np.ascontiguousarray(frames.matrices[indices]),
-                      np.arange(len(indices)), K.worker_count(len(indices)), fill_code, maps)
+    K.draw_depth_maps(geometry, np.ascontiguousarray(frames.matrices[indices]), np.arange(len(indices)),
+                      K.worker_count(len(indices)), fill_code, K.FLOAT_EXACT_SNAP, maps)
     return maps
 
 

@@ -381,15 +381,67 @@ def shadow_case(draw):
 def test_shadow_maps_match_the_reference_bit_for_bit(case, fill_rule):
     vertices, faces, matrix, r = case
     expected = ref.shadow_map(vertices, faces, matrix, r, fill_rule)
-    # an unused vertex beyond FLOAT_EXACT_SNAP sends the light down the int64-only path; without
-    # it, boxes up to VECTOR_LANES wide take the float64 vector path: both must give these bits
-    far = (K.FLOAT_EXACT_SNAP * 1.5) * matrix[0, :3]  # x_texel = 1.5 FLOAT_EXACT_SNAP
-    for v in (vertices, np.vstack([vertices, far[None]]).astype(np.float32)):
+    # exact_limit FLOAT_EXACT_SNAP: the float64 vector rows and windows; -1: every triangle in
+    # int64, texel by texel.  Both must give these bits
+    for exact_limit in (K.FLOAT_EXACT_SNAP, -1.0):
         maps = np.ones((2, r, r), np.float32)
-        K.rasterize_depth_maps(v, faces.astype(np.int32), np.ascontiguousarray([matrix, matrix]),
-                               FILL_CODES[fill_rule], maps)
+        K.rasterize_depth_maps(vertices, faces.astype(np.int32), np.ascontiguousarray([matrix, matrix]),
+                               FILL_CODES[fill_rule], maps, exact_limit)
         np.testing.assert_array_equal(maps[0].view(np.uint32), expected.view(np.uint32))
         np.testing.assert_array_equal(maps[1], maps[0])
+
+
+def set_up_kinds(vertices, r, exact_limit=K.FLOAT_EXACT_SNAP, matrix=None):
+    """The kind set_up_triangles gives each triangle (vertices (3n, 3), corners in order) in an
+    r x r map under the identity light matrix."""
+    tri = np.arange(len(vertices)).reshape(-1, 3).astype(np.int32)
+    corners = K.triangle_corners(np.asarray(vertices, np.float32), tri)
+    ints = np.empty(K.INT_RECORD * K.SETUP_CHUNK, np.int64)
+    floats = np.empty(K.FLOAT_RECORD * K.SETUP_CHUNK)
+    matrix = np.hstack([np.eye(3), np.zeros((3, 1))]) if matrix is None else matrix
+    K.set_up_triangles(corners, 0, len(tri), matrix, K.GUARD_BAND * r, exact_limit, min(K.VECTOR_LANES, r),
+                       r - 1, r - 1, K.FILL_TOP_LEFT, ints, floats)
+    return list(ints[K.REC_KIND * K.SETUP_CHUNK:][:len(tri)])
+
+
+#: one triangle of every kind in a 64 x 64 map (texel centres at k + 0.5), with its kind
+KIND_CASES = [
+    ([[2.1, 3.2, 0.4], [6.9, 3.3, 0.5], [4.0, 3.9, 0.6]], 1),  # one row of centres (y = 3.5)
+    ([[10.1, 3.2, 0.4], [14.9, 3.3, 0.5], [12.0, 4.9, 0.6]], 2),  # rows 3 and 4
+    ([[20.1, 3.2, 0.4], [24.9, 3.3, 0.5], [22.0, 5.9, 0.6]], 3),
+    ([[30.1, 3.2, 0.4], [34.9, 3.3, 0.5], [32.0, 6.9, 0.6]], 4),
+    ([[40.1, 3.2, 0.4], [43.9, 3.3, 0.5], [42.0, 30.9, 0.6]], K.KIND_TALL),  # 4 columns, 28 rows
+    ([[1.2, 40.2, 0.3], [12.8, 40.4, 0.5], [7.0, 47.8, 0.7]], K.KIND_WIDE),  # 12 columns: two windows
+    ([[1.2, 50.2, 0.3], [60.8, 51.4, 0.5], [30.0, 61.8, 0.7]], K.KIND_WIDE),  # 60 columns: span-bounded
+    ([[60.2, 10.1, 0.2], [63.9, 10.3, 0.8], [62.0, 13.9, 0.5]], 4),  # at the right border: window moved left
+    ([[20.6, 20.6, 0.5], [20.9, 20.7, 0.5], [20.7, 20.95, 0.5]], K.KIND_SKIP),  # no texel centre in its box
+    ([[20.0, 30.0, 0.5], [25.0, 35.0, 0.5], [30.0, 40.0, 0.5]], K.KIND_SKIP),  # zero area
+    ([[1.0, 1.0, 0.5], [3.0, 1.0, 0.5], [2.0, 65 * 64.0, 0.5]], K.KIND_SKIP),  # beyond the 64 R guard
+]
+
+
+def test_set_up_gives_every_triangle_its_kind():
+    vertices = np.concatenate([np.asarray(v, np.float64) for v, _ in KIND_CASES])
+    assert set_up_kinds(vertices, 64) == [kind for _, kind in KIND_CASES]
+    drawn = [k != K.KIND_SKIP for _, k in KIND_CASES]
+    assert set_up_kinds(vertices, 64, exact_limit=-1.0) == [K.KIND_INT64 if d else K.KIND_SKIP for d in drawn]
+
+
+@pytest.mark.parametrize("fill_rule", [ref.TOP_LEFT, ref.BOTTOM_RIGHT])
+def test_every_kind_of_triangle_matches_the_reference(fill_rule):
+    """Each drawing path (one window of 1-4 rows or taller, windows across a wide box, int64)
+    against the text-only reference, also on a 5-texel map (one window narrower than 8)."""
+    vertices = np.concatenate([np.asarray(v, np.float32) for v, _ in KIND_CASES])
+    faces = np.arange(len(vertices)).reshape(-1, 3)
+    matrix = np.hstack([np.eye(3), np.zeros((3, 1))])
+    for r, scale in ((64, 1.0), (5, 5 / 64)):
+        v = (vertices * np.float32([scale, scale, 1])).astype(np.float32)
+        expected = ref.shadow_map(v, faces, matrix, r, fill_rule)
+        assert (expected < 1).sum() >= (300 if r == 64 else 3)  # the premise: the triangles cover texels
+        for exact_limit in (K.FLOAT_EXACT_SNAP, -1.0):
+            maps = np.ones((1, r, r), np.float32)
+            K.rasterize_depth_maps(v, faces.astype(np.int32), matrix[None], FILL_CODES[fill_rule], maps, exact_limit)
+            np.testing.assert_array_equal(maps[0].view(np.uint32), expected.view(np.uint32))
 
 
 def test_edge_functions_near_the_float_exact_bound_match_the_reference():
@@ -416,15 +468,18 @@ def test_shadow_maps_must_be_c_contiguous():
                                np.zeros((2, 3, 4)), K.FILL_TOP_LEFT, maps)
 
 
-def test_a_vertex_beyond_the_float_exact_range_turns_the_vector_path_off():
-    columns = K.vertex_columns(np.array([[1.0, 2.0, 0.5], [K.FLOAT_EXACT_SNAP, -3.0, 0.5]], np.float32))
-    matrix = np.hstack([np.eye(3), np.zeros((3, 1))])[None]
-    sx, sy, sz = np.empty(2, np.int32), np.empty(2, np.int32), np.empty(2)
-    limit = K.GUARD_BAND * 2048
-    assert K.light_vertices(columns, matrix, 0, limit, sx, sy, sz) == (True, True)  # on the bound: exact
-    columns[0, 1] = np.nextafter(K.FLOAT_EXACT_SNAP, np.inf)
-    assert K.light_vertices(columns, matrix, 0, limit, sx, sy, sz) == (True, False)
-    assert (sx[0], sy[0], sz[0]) == (256, 512, 0.5)  # rint(256 x), rint(256 y), the depth
+def test_a_corner_beyond_the_float_exact_range_sends_its_triangle_down_the_int64_path():
+    """FLOAT_EXACT_SNAP (65,536 texels) is inclusive: a corner on it keeps the float64 paths,
+    a corner one ulp beyond it (in x or in y) sends its own triangle to int64, and only it."""
+    small = [[1.2, 2.2, 0.5], [3.8, 2.4, 0.5], [2.0, 2.9, 0.5]]  # one row of centres
+    for axis, kind in ((0, K.KIND_WIDE), (1, K.KIND_TALL)):  # a long sliver along x, along y
+        far = [row[:] for row in small]
+        far[2][axis] = K.FLOAT_EXACT_SNAP  # far outside the 2048 map, inside its 64 R guard
+        vertices = np.array(small + far)
+        matrix = np.hstack([np.eye(3), np.zeros((3, 1))])
+        assert set_up_kinds(vertices, 2048, matrix=matrix) == [1, kind]
+        matrix[axis, axis] = np.nextafter(1.0, 2.0)  # the far corner's |t| one ulp above the bound
+        assert set_up_kinds(vertices, 2048, matrix=matrix) == [1, K.KIND_INT64]
 
 
 def test_shadow_map_triangle_beyond_the_guard_is_dropped():

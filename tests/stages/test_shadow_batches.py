@@ -50,8 +50,8 @@ def test_any_light_order_and_worker_count_fill_each_light_s_own_map(setup):
     expected = render_shadow_maps(scene, frames).view(np.uint32)
     for workers in (1, 2, 3, n, n + 2):  # more workers than lights: the extra ones draw nothing
         maps = np.full((n, frames.resolution, frames.resolution), np.nan, np.float32)  # the kernel clears
-        K.draw_depth_maps(K.vertex_columns(scene.vertices), tri, np.ascontiguousarray(frames.matrices),
-                          np.arange(n)[::-1].copy(), workers, K.FILL_TOP_LEFT, maps)
+        K.draw_depth_maps(K.triangle_corners(scene.vertices, tri), np.ascontiguousarray(frames.matrices),
+                          np.arange(n)[::-1].copy(), workers, K.FILL_TOP_LEFT, K.FLOAT_EXACT_SNAP, maps)
         np.testing.assert_array_equal(maps.view(np.uint32), expected)
 
 
