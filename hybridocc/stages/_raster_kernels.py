@@ -192,13 +192,24 @@ def drawable_triangles(vertices, faces):
     return tri
 
 
+@ngjit
+def gather_corners(vertices, tri, corners):
+    """corners[3 k + c, t] = vertices[tri[t, k], c] (see :func:`triangle_corners`)."""
+    for t in range(tri.shape[0]):
+        for k in range(3):
+            v = tri[t, k]
+            for c in range(3):
+                corners[3 * k + c, t] = vertices[v, c]
+
+
 def triangle_corners(vertices, tri):
     """(9, T) float32 world positions x0 y0 z0 x1 y1 z1 x2 y2 z2 of the canonical corners tri
     (T, 3) (:func:`drawable_triangles`) of vertices (V, 3) float32: what the set-up of every
     light reads, made once per frame (one contiguous row per coordinate, so that the set-up
     loop loads them as vectors instead of gathering vertices through indices)."""
-    corners = np.asarray(vertices, np.float32)[tri]  # (T, 3 corners, 3 coordinates)
-    return np.ascontiguousarray(corners.reshape(len(tri), 9).T)
+    corners = np.empty((9, len(tri)), np.float32)
+    gather_corners(np.ascontiguousarray(vertices, np.float32), np.ascontiguousarray(tri, np.int32), corners)
+    return corners
 
 
 #: the shadow-map rows drawn as one vector of this many texels (:func:`draw_depth_map`)
