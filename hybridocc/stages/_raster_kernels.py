@@ -43,8 +43,8 @@ POLY_COLUMNS = 7  # clipped-polygon corner: x, y, z, w (clip space), beta0, beta
 POLY_CAPACITY = 48  # a convex triangle clipped by 6 planes has <= 9 corners; room for round-off
 
 #: bounding boxes at least this many columns wide are walked row by row over the columns that
-#: may pass (span_bound); narrower ones test every pixel (16 rather than 8: three span_bound
-#: calls per row cost more than testing up to 15 texels, benchmarks/results/profile.md)
+#: may pass (span_bound); narrower ones test every column of the box (in a shadow map, at most
+#: two 8-lane windows per row: cheaper than three span_bound calls, benchmarks/results/profile.md)
 SPAN_MIN_WIDTH = 16
 #: the default G-buffer tile side in pixels (benchmarks/bench_raster.py)
 DEFAULT_TILE_SIZE = 64
@@ -165,10 +165,6 @@ def span_bound(r, a, o, inv_a, col0, lo, hi):
 def depth_at(v0, v1, v2, s0, s1, s2):
     """Section 6: f32((E0 s0 + E1 s1) + E2 s2), the E converted to float64."""
     return np.float32((np.float64(v0) * s0 + np.float64(v1) * s1) + np.float64(v2) * s2)
-
-
-#: the snapped x of a vertex beyond the guard band (no valid vertex reaches it)
-INVALID_SNAP = np.int32(-(1 << 30))
 
 
 @ngjit
