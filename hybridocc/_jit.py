@@ -40,6 +40,15 @@ ngjit_parallel = nb.njit(parallel=True, **JIT_OPTIONS)
 #: (callers must pass distinct arrays: overlapping ones would give undefined results)
 ngjit_distinct = nb.njit(pipeline_class=_DistinctArraysCompiler, **JIT_OPTIONS)
 
+
+
+def worker_count(n):
+    """How many workers a kernel deals n items (lights, rows) to: one per Numba thread, at most
+    n, at least 1.  Passed in from Python (``numba.get_num_threads`` inside a kernel would make
+    it uncachable); no bit depends on it."""
+    return max(1, min(nb.get_num_threads(), n))
+
+
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
 _M1 = np.uint64(0xBF58476D1CE4E5B9)
 _M2 = np.uint64(0x94D049BB133111EB)

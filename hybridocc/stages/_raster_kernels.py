@@ -22,7 +22,7 @@ import numba as nb
 import numpy as np
 from numba import prange
 
-from .._jit import JIT_OPTIONS, ngjit, ngjit_distinct, ngjit_parallel
+from .._jit import JIT_OPTIONS, ngjit, ngjit_distinct, ngjit_parallel, worker_count
 from ..errors import ParameterError
 
 SUBPIXEL_BITS = 8
@@ -471,12 +471,6 @@ def draw_depth_map(corners, matrix, limit, exact_limit, fill_rule, depth, ints, 
         draw_window_lists(flat, r_map, lanes, ints, floats, lists, counts)
         draw_box_lists(flat, r_map, lanes, ints, floats, lists, counts)
     return check
-
-
-def worker_count(n):
-    """How many workers :func:`draw_depth_maps` deals n lights to: one per Numba thread (at
-    most n, at least 1).  No bit depends on it."""
-    return max(1, min(nb.get_num_threads(), n))
 
 
 @nb.njit(inline="always", **JIT_OPTIONS)

@@ -7,7 +7,7 @@ depend on the batch size or the thread count (rows are the only parallel axis).
 import numpy as np
 from numba import prange
 
-from .._jit import hash_unit, ngjit, ngjit_parallel
+from .._jit import hash_unit, ngjit, ngjit_distinct, ngjit_parallel
 from ._ssao_kernels import view_position
 
 HALF_TEXEL_DIAGONAL = 0.5 * np.sqrt(2.0)  # farthest a point lies from its texel's centre, in texels
@@ -61,9 +61,54 @@ def fill_noise_texture(seed, out):
         out[t // size, t % size, 1] = np.float32(y)
 
 
+@ngjit_distinct
+def look_up_row(n, px, py, pz, nx, ny, nz, noise_col, noise_row, size, shift, m, d, e, w_b, depth, res,
+                noise_radius, bias_texels, texel_size, depth_range, acc_r, acc_g, acc_b, acc_w, acc_v):
+    """One light's lookups for the n covered pixels of a row, added into their accumulators.
+
+    px .. nz (n,) float64 positions and normals; noise_col (n,) int64 each pixel's column mod S;
+    noise_row (2 S,) float32 the light's noise-tile row, interleaved x, y; shift its column
+    offset in [0, S); m (3, 4) map matrix, d direction, e (3,) irradiance, w_b luminance;
+    depth (R * R,) float32 the light's map; acc_r .. acc_v (n,) float64, updated.
+
+    Straight-line code with selects (LLVM vectorises it across pixels; fastmath stays off, so
+    each lane does the operations of the scalar expression, in its order).  An unlit pixel
+    (c <= 0) keeps its sums: the select, not the arithmetic, skips it.
+    """
+    m00, m01, m02, m03 = m[0, 0], m[0, 1], m[0, 2], m[0, 3]
+    m10, m11, m12, m13 = m[1, 0], m[1, 1], m[1, 2], m[1, 3]
+    m20, m21, m22, m23 = m[2, 0], m[2, 1], m[2, 2], m[2, 3]
+    dx, dy, dz = d[0], d[1], d[2]
+    e0, e1, e2 = e[0], e[1], e[2]
+    slope = HALF_TEXEL_DIAGONAL + noise_radius
+    for j in range(n):
+        cos_l = (nx[j] * dx + ny[j] * dy) + nz[j] * dz
+        xs = ((m00 * px[j] + m01 * py[j]) + m02 * pz[j]) + m03
+        ys = ((m10 * px[j] + m11 * py[j]) + m12 * pz[j]) + m13
+        zs = ((m20 * px[j] + m21 * py[j]) + m22 * pz[j]) + m23
+        nc = noise_col[j] + shift  # (col + shift) mod S without a division per lane
+        nc = nc - size if nc >= size else nc
+        tx = np.int64(np.floor(xs + noise_radius * np.float64(noise_row[np.uint64(2 * nc)])))
+        ty = np.int64(np.floor(ys + noise_radius * np.float64(noise_row[np.uint64(2 * nc + 1)])))
+        inside = (tx >= 0) & (tx < res) & (ty >= 0) & (ty < res)  # outside the map: lit
+        k = np.uint64(ty * res + tx) if inside else np.uint64(0)  # unsigned: no negative-index select
+        # the test sits behind the occluder (paper, Fig. 1): a constant part, plus the depth a
+        # plane at this slope gains over the half texel diagonal and the noise
+        cos_b = min(cos_l, 1.0)  # a float32 normal can give c > 1 by rounding: sqrt(<0) = NaN
+        tan_l = np.sqrt(1.0 - cos_b * cos_b) / cos_b
+        bias = texel_size * (bias_texels + slope * tan_l) / depth_range
+        visible = 0.0 if inside & (zs - bias > np.float64(depth[k])) else 1.0
+        unlit = cos_l <= 0.0
+        acc_r[j] = acc_r[j] if unlit else acc_r[j] + e0 * cos_l * visible
+        acc_g[j] = acc_g[j] if unlit else acc_g[j] + e1 * cos_l * visible
+        acc_b[j] = acc_b[j] if unlit else acc_b[j] + e2 * cos_l * visible
+        acc_w[j] = acc_w[j] if unlit else acc_w[j] + w_b * cos_l
+        acc_v[j] = acc_v[j] if unlit else acc_v[j] + w_b * cos_l * visible
+
+
 @ngjit_parallel
 def accumulate_lights(position, normal, covered, directions, irradiance, weight, matrices, maps,
-                      noise, shifts, noise_radius, bias_texels, texel_size, depth_range,
+                      noise, shifts, noise_radius, bias_texels, texel_size, depth_range, workers,
                       acc_rgb, acc_weight, acc_visible):
     """Add one batch of B lights into the accumulators, each pixel's lights in index order.
 
@@ -73,62 +118,41 @@ def accumulate_lights(position, normal, covered, directions, irradiance, weight,
     matrices (B, 3, 4) float64; maps (B, R, R) float32; noise (S, S, 2) float32; shifts (B, 2)
     int64 noise-tile offsets per light (row, col); texel_size, depth_range (B,) float64.
     acc_rgb (H, W, 3), acc_weight, acc_visible (H, W) float64 are updated in place.
+
+    Worker w of ``workers`` (:func:`hybridocc._jit.worker_count` of H) takes rows w, w + workers, ...: neighbouring rows, which read
+    neighbouring texels of the same maps, run at the same time (rows in two halves ran 1.2x
+    slower).  Per row the covered pixels are gathered once into float64 columns (structure
+    of arrays) with their sums, every light of the batch is added by :func:`look_up_row`,
+    and the sums are written back.
     """
     height, width = covered.shape
     n_lights, res = maps.shape[0], maps.shape[1]
     size = noise.shape[0]
-    # per light and column: the noise-tile column (col + sc_l) mod S, once per call, not per pixel
-    noise_col = np.empty((n_lights, width), np.int64)
-    for b in range(n_lights):
-        for col in range(width):
-            noise_col[b, col] = (col + shifts[b, 1]) % size
-    for row in prange(height):
-        # the row's covered pixels, their positions and normals in float64, gathered once for
-        # all the batch's lights (structure of arrays: no per-light test of uncovered pixels)
-        cols = np.empty(width, np.int64)
-        pxs, pys, pzs = np.empty(width), np.empty(width), np.empty(width)
-        nxs, nys, nzs = np.empty(width), np.empty(width), np.empty(width)
-        n_cov = 0
-        for col in range(width):
-            if covered[row, col]:
-                cols[n_cov] = col
-                pxs[n_cov], pys[n_cov], pzs[n_cov] = position[row, col, 0], position[row, col, 1], position[row, col, 2]
-                nxs[n_cov], nys[n_cov], nzs[n_cov] = normal[row, col, 0], normal[row, col, 1], normal[row, col, 2]
-                n_cov += 1
-        for b in range(n_lights):
-            # the light's constants in locals: loaded once per row, not once per pixel (the
-            # compiler cannot keep them in registers itself: the accumulators might alias them)
-            m00, m01, m02, m03 = matrices[b, 0, 0], matrices[b, 0, 1], matrices[b, 0, 2], matrices[b, 0, 3]
-            m10, m11, m12, m13 = matrices[b, 1, 0], matrices[b, 1, 1], matrices[b, 1, 2], matrices[b, 1, 3]
-            m20, m21, m22, m23 = matrices[b, 2, 0], matrices[b, 2, 1], matrices[b, 2, 2], matrices[b, 2, 3]
-            dx, dy, dz = directions[b, 0], directions[b, 1], directions[b, 2]
-            e0, e1, e2 = irradiance[b, 0], irradiance[b, 1], irradiance[b, 2]
-            w_b = weight[b]
-            nr = (row + shifts[b, 0]) % size
-            for j in range(n_cov):
+    cols_of = np.empty((workers, width), np.int64)
+    noise_cols_of = np.empty((workers, width), np.int64)
+    columns_of = np.empty((workers, 11, width))  # allocated once: per row, threads queue for the allocator
+    for w in prange(workers):
+        cols, noise_col, columns = cols_of[w], noise_cols_of[w], columns_of[w]
+        px, py, pz, nx, ny, nz = columns[0], columns[1], columns[2], columns[3], columns[4], columns[5]
+        acc_r, acc_g, acc_b, acc_w, acc_v = columns[6], columns[7], columns[8], columns[9], columns[10]
+        for row in range(w, height, workers):
+            n = 0
+            for col in range(width):
+                if covered[row, col]:
+                    cols[n], noise_col[n] = col, col % size
+                    px[n], py[n], pz[n] = position[row, col, 0], position[row, col, 1], position[row, col, 2]
+                    nx[n], ny[n], nz[n] = normal[row, col, 0], normal[row, col, 1], normal[row, col, 2]
+                    acc_r[n], acc_g[n], acc_b[n] = acc_rgb[row, col, 0], acc_rgb[row, col, 1], acc_rgb[row, col, 2]
+                    acc_w[n], acc_v[n] = acc_weight[row, col], acc_visible[row, col]
+                    n += 1
+            if n == 0:
+                continue
+            for b in range(n_lights):
+                look_up_row(n, px, py, pz, nx, ny, nz, noise_col, noise[(row + shifts[b, 0]) % size].reshape(-1),
+                            size, shifts[b, 1] % size, matrices[b], directions[b], irradiance[b], weight[b],
+                            maps[b].reshape(-1), res, noise_radius, bias_texels, texel_size[b], depth_range[b],
+                            acc_r, acc_g, acc_b, acc_w, acc_v)
+            for j in range(n):
                 col = cols[j]
-                px, py, pz = pxs[j], pys[j], pzs[j]
-                nx, ny, nz = nxs[j], nys[j], nzs[j]
-                cos_l = (nx * dx + ny * dy) + nz * dz
-                if cos_l <= 0.0:
-                    continue
-                xs = ((m00 * px + m01 * py) + m02 * pz) + m03
-                ys = ((m10 * px + m11 * py) + m12 * pz) + m13
-                zs = ((m20 * px + m21 * py) + m22 * pz) + m23
-                nc = noise_col[b, col]
-                tx = np.int64(np.floor(xs + noise_radius * np.float64(noise[nr, nc, 0])))
-                ty = np.int64(np.floor(ys + noise_radius * np.float64(noise[nr, nc, 1])))
-                visible = 1.0
-                if 0 <= tx < res and 0 <= ty < res:
-                    # the test sits behind the occluder (paper, Fig. 1): a constant part, plus the
-                    # depth a plane at this slope gains over the half texel diagonal and the noise
-                    cos_b = min(cos_l, 1.0)  # a float32 normal can give c > 1 by rounding: sqrt(<0) = NaN
-                    tan_l = np.sqrt(1.0 - cos_b * cos_b) / cos_b
-                    bias = texel_size[b] * (bias_texels + (HALF_TEXEL_DIAGONAL + noise_radius) * tan_l) / depth_range[b]
-                    if zs - bias > np.float64(maps[b, ty, tx]):
-                        visible = 0.0
-                acc_rgb[row, col, 0] += e0 * cos_l * visible
-                acc_rgb[row, col, 1] += e1 * cos_l * visible
-                acc_rgb[row, col, 2] += e2 * cos_l * visible
-                acc_weight[row, col] += w_b * cos_l
-                acc_visible[row, col] += w_b * cos_l * visible
+                acc_rgb[row, col, 0], acc_rgb[row, col, 1], acc_rgb[row, col, 2] = acc_r[j], acc_g[j], acc_b[j]
+                acc_weight[row, col], acc_visible[row, col] = acc_w[j], acc_v[j]

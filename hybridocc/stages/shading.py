@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .._jit import hash64
+from .._jit import hash64, worker_count
 from .._validate import check_int, check_seed
 from ..colour import luminance
 from ..errors import ParameterError
@@ -142,7 +142,8 @@ def shade_global(scene, gbuffer, camera, lights, *, shadow_resolution=512, shado
         sl = slice(start, start + len(maps))
         K.accumulate_lights(position, normal, covered, directions[sl], irradiance[sl], weight[sl],
                             frames.matrices[sl], maps, noise, shifts[sl], float(noise_radius), float(shadow_bias),
-                            frames.texel_size[sl], frames.depth_range[sl], acc_rgb, acc_weight, acc_visible)
+                            frames.texel_size[sl], frames.depth_range[sl], worker_count(h), acc_rgb, acc_weight,
+                            acc_visible)
         clock = time.perf_counter()
         timings["shadow_lookup"] += clock - now
         if progress is not None:

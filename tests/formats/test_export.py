@@ -158,7 +158,7 @@ def test_global_pass_from_exported_tables(exported):
                         npy(exported, "shadow_matrices"), maps, npy(exported, "noise_texture"),
                         npy(exported, "noise_shifts").astype(np.int64), float(p["shadow"]["noise_radius"]),
                         float(p["shadow"]["bias_texels"]), npy(exported, "shadow_texel_size"),
-                        npy(exported, "shadow_depth_range"), acc_rgb, acc_weight, acc_visible)
+                        npy(exported, "shadow_depth_range"), 1, acc_rgb, acc_weight, acc_visible)
     image = (npy(exported, "output_albedo").astype(np.float64) * acc_rgb / np.pi).astype(np.float32)
     visibility = np.ones((h, w))
     np.divide(acc_visible, acc_weight, out=visibility, where=acc_weight > 0)

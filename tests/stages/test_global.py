@@ -98,6 +98,60 @@ def test_batch_size_and_thread_count_change_no_bit():
     assert maps_all[[3, 20]].tobytes() == maps_some.tobytes()
 
 
+def _lookup_inputs(scene, cam, lights, resolution=64):
+    """What shade_global hands the light loop, from the public stage functions."""
+    from hybridocc.colour import luminance
+    from hybridocc.stages.shading import face_camera, reconstruct_positions
+
+    g = rasterize(scene, cam)
+    frames = fit_light_frames(lights.directions, scene.bounds, resolution)
+    position = reconstruct_positions(g.depth, cam)
+    normal = face_camera(g.normal, position, cam.eye)
+    n = len(lights.directions)
+    return (position, normal, np.ascontiguousarray(g.covered), np.ascontiguousarray(lights.directions),
+            np.ascontiguousarray(lights.irradiance), luminance(lights.irradiance), frames.matrices,
+            render_shadow_maps(scene, frames), noise_texture(), noise_shifts(n), 1.5, 1.0, frames.texel_size,
+            frames.depth_range)
+
+
+def _accumulate(inputs, workers, start):
+    from hybridocc.stages import _shading_kernels as K
+
+    acc = [a.copy() for a in start]
+    K.accumulate_lights(*inputs, workers, *acc)
+    return acc
+
+
+def test_the_light_loop_gives_the_same_bits_for_any_worker_count():
+    scene = sphere_scene(ground_cells=8, subdivisions=2)
+    cam = Camera((2.0, 3.0, 4.0), (0.0, 0.5, 0.0), fov_y=45.0, near=1.0, far=10.0, width=53, height=31)
+    inputs = _lookup_inputs(scene, cam, sample_probe(uniform_probe(1.0, width=32), 9))
+    rng = np.random.default_rng(5)  # sums carried in from earlier batches
+    start = [rng.random((31, 53, 3)), rng.random((31, 53)), rng.random((31, 53))]
+    ref = _accumulate(inputs, 1, start)
+    assert not np.array_equal(ref[0], start[0])  # the lights did add something
+    for workers in (2, 3, 31, 40):  # more workers than rows: the extra ones find no row
+        assert all(a.tobytes() == b.tobytes() for a, b in zip(_accumulate(inputs, workers, start), ref))
+
+
+def test_a_light_below_every_surface_leaves_each_sum_bit_for_bit_alone():
+    """c <= 0 for every pixel: the spec adds nothing, so even a -0.0 sum stays -0.0 (the
+    vectorised loop keeps the old value, it does not add 0 * visible)."""
+    scene = plane_scene(size=4.0, cells=4)
+    cam = top_camera(size=32)
+    below = Lights([[0.0, -1.0, 0.0], [0.6, -0.8, 0.0], [0.0, 0.0, -1.0]], [[1.0, 2.0, 3.0]] * 3)
+    inputs = _lookup_inputs(scene, cam, below)
+    assert inputs[2].any()
+    start = [np.full((32, 32, 3), -0.0), np.full((32, 32), -0.0), np.full((32, 32), 7.25)]
+    after = _accumulate(inputs, 2, start)
+    assert all(a.tobytes() == b.tobytes() for a, b in zip(after, start))
+    above = Lights([[0.0, 1.0, 0.0]], [[1.0, 2.0, 3.0]])  # and a light overhead adds E c = E
+    after = _accumulate(_lookup_inputs(scene, cam, above), 2, start)
+    covered = inputs[2]
+    assert np.allclose(after[0][covered], [1.0, 2.0, 3.0], rtol=1e-6)
+    assert (after[0][~covered] == 0).all() and np.signbit(after[0][~covered]).all()
+
+
 def test_noise_smooths_the_shadow_border():
     scene = sphere_scene(ground_cells=8, subdivisions=4)
     cam = top_camera(size=128)
