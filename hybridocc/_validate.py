@@ -115,6 +115,14 @@ def check_vector(name, value, n=3):
     return tuple(float(v) for v in array)
 
 
+def float_array(values):
+    """C-contiguous float32 or float64 array of ``values``: float32 stays float32 (no copy when
+    already contiguous; kernels widen each element to float64, which is exact), anything else
+    becomes float64."""
+    a = np.asarray(values)
+    return np.ascontiguousarray(a) if a.dtype == np.float32 else np.ascontiguousarray(a, np.float64)
+
+
 def check_image_size(width, height):
     """Image ``width`` and ``height`` as ints in [1, MAX_IMAGE_SIDE]."""
     return check_int("width", width, 1, MAX_IMAGE_SIDE), check_int("height", height, 1, MAX_IMAGE_SIDE)

@@ -894,10 +894,10 @@ def rasterize_gbuffer(vertices, faces, attributes, view_projection, fill_rule, t
 
 @ngjit
 def normalize_rows(v, out):
-    """out (N, 3) float32: each row of v (N, 3) float64 over its length
-    ``sqrt((x^2 + y^2) + z^2)``, 0 where the length is 0."""
+    """out (N, 3) float32: each row of v (N, 3) float32 or float64 over its length
+    ``sqrt((x^2 + y^2) + z^2)`` in float64, 0 where the length is 0."""
     for i in range(v.shape[0]):
-        x, y, z = v[i, 0], v[i, 1], v[i, 2]
+        x, y, z = np.float64(v[i, 0]), np.float64(v[i, 1]), np.float64(v[i, 2])
         length = np.sqrt((x * x + y * y) + z * z)
         ok = length > 0
         out[i, 0] = np.float32(x / length) if ok else 0.0

@@ -32,13 +32,13 @@ def reconstruct_world(depth, near, far, p00, p11, view_to_world, out):
 
 @ngjit
 def flip_towards(n, p, ex, ey, ez, out):
-    """out (N, 3) float32: n (N, 3) float64, negated where ``(n . (e - p)) < 0`` (p (N, 3)
-    float64, e the eye), the dot product summed left to right."""
+    """out (N, 3) float32: n (N, 3), negated where ``(n . (e - p)) < 0`` (p (N, 3), e the eye),
+    in float64 (float32 inputs widened per element), the dot product summed left to right."""
     for i in range(n.shape[0]):
-        facing = (n[i, 0] * (ex - p[i, 0]) + n[i, 1] * (ey - p[i, 1])) + n[i, 2] * (ez - p[i, 2])
+        nx, ny, nz = np.float64(n[i, 0]), np.float64(n[i, 1]), np.float64(n[i, 2])
+        facing = (nx * (ex - np.float64(p[i, 0])) + ny * (ey - np.float64(p[i, 1]))) + nz * (ez - np.float64(p[i, 2]))
         sign = -1.0 if facing < 0 else 1.0
-        for k in range(3):
-            out[i, k] = np.float32(sign * n[i, k])
+        out[i, 0], out[i, 1], out[i, 2] = np.float32(sign * nx), np.float32(sign * ny), np.float32(sign * nz)
 
 
 @ngjit

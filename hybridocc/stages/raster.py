@@ -30,7 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._validate import check_int
+from .._validate import check_int, float_array
 from ..errors import ParameterError
 from ..model.camera import Camera
 from ..model.scene import Scene
@@ -144,7 +144,7 @@ def interpolate(values, faces, triangle_id, barycentrics):
 def normalize(vectors):
     """Unit vectors along the last axis (..., 3): ``v / sqrt((x^2 + y^2) + z^2)`` in float64,
     rounded to float32; zero stays zero."""
-    v = np.ascontiguousarray(vectors, np.float64)
+    v = float_array(vectors)
     if v.shape[-1:] != (3,):
         raise ParameterError(f"normalize needs vectors along a last axis of 3, got shape {v.shape}")
     out = np.empty(v.shape, np.float32)

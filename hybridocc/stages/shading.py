@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .._jit import hash64, worker_count
-from .._validate import check_int, check_seed
+from .._validate import check_int, check_seed, float_array
 from ..colour import luminance
 from ..errors import ParameterError
 from . import _shading_kernels as K
@@ -70,8 +70,7 @@ def reconstruct_positions(depth, camera):
 def face_camera(normal, position, eye):
     """Normals (H, W, 3) float32 flipped where they point away from the camera at ``eye``:
     where ``(n_x t_x + n_y t_y) + n_z t_z < 0`` with ``t = eye - position``, all in float64."""
-    n = np.ascontiguousarray(normal, np.float64)
-    p = np.ascontiguousarray(position, np.float64)
+    n, p = float_array(normal), float_array(position)
     e = np.asarray(eye, np.float64)
     if n.shape[-1:] != (3,) or p.shape != n.shape or e.shape != (3,):
         raise ParameterError(f"face_camera needs normals and positions of one shape (..., 3) and a 3-vector eye, "

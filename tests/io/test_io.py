@@ -131,6 +131,26 @@ def test_exr_writes_identical_bytes_twice(tmp_path, layers):
     assert (tmp_path / "a.exr").read_bytes() == (tmp_path / "b.exr").read_bytes()
 
 
+@pytest.mark.parametrize("compression", ["zip", "piz", "zips"])
+def test_exr_bytes_do_not_depend_on_openexr_s_thread_count(tmp_path, compression):
+    """hybridocc turns OpenEXR's thread pool on (io.exr._openexr); chunks of many scanlines
+    compressed at once must still land in the file in order, byte for byte."""
+    rng = np.random.default_rng(7)
+    tall = {"beauty": rng.random((211, 64, 3), dtype=np.float32), "triangle_id": rng.integers(-1, 99, (211, 64),
+                                                                                               dtype=np.int32)}
+    io.write_exr(tmp_path / "warm.exr", tall, compression=compression)  # sets the pool on first use
+    assert OpenEXR.global_thread_count() >= 1
+    before = OpenEXR.global_thread_count()
+    try:
+        for threads in (0, 1, 3):
+            OpenEXR.set_global_thread_count(threads)
+            io.write_exr(tmp_path / f"t{threads}.exr", tall, compression=compression)
+    finally:
+        OpenEXR.set_global_thread_count(before)
+    assert (tmp_path / "t0.exr").read_bytes() == (tmp_path / "t1.exr").read_bytes() == (tmp_path / "t3.exr").read_bytes()
+    assert (tmp_path / "t0.exr").read_bytes() == (tmp_path / "warm.exr").read_bytes()
+
+
 def test_exr_reads_foreign_files_by_convention(tmp_path):
     rgb = np.arange(2 * 3 * 3, dtype=np.float32).reshape(2, 3, 3)
     OpenEXR.File({"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}, {
