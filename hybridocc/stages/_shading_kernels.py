@@ -81,6 +81,7 @@ def look_up_row(n, px, py, pz, nx, ny, nz, noise_col, noise_row, size, shift, m,
     dx, dy, dz = d[0], d[1], d[2]
     e0, e1, e2 = e[0], e[1], e[2]
     slope = HALF_TEXEL_DIAGONAL + noise_radius
+    edge = np.float64(res)
     for j in range(n):
         cos_l = (nx[j] * dx + ny[j] * dy) + nz[j] * dz
         xs = ((m00 * px[j] + m01 * py[j]) + m02 * pz[j]) + m03
@@ -88,8 +89,10 @@ def look_up_row(n, px, py, pz, nx, ny, nz, noise_col, noise_row, size, shift, m,
         zs = ((m20 * px[j] + m21 * py[j]) + m22 * pz[j]) + m23
         nc = noise_col[j] + shift  # (col + shift) mod S without a division per lane
         nc = nc - size if nc >= size else nc
-        tx = np.int64(np.floor(xs + noise_radius * np.float64(noise_row[np.uint64(2 * nc)])))
-        ty = np.int64(np.floor(ys + noise_radius * np.float64(noise_row[np.uint64(2 * nc + 1)])))
+        # clamped to [-1, R] before the conversion, which changes no texel index or outcome but
+        # keeps a huge noise radius from converting an out-of-range float
+        tx = np.int64(np.floor(min(max(xs + noise_radius * np.float64(noise_row[np.uint64(2 * nc)]), -1.0), edge)))
+        ty = np.int64(np.floor(min(max(ys + noise_radius * np.float64(noise_row[np.uint64(2 * nc + 1)]), -1.0), edge)))
         inside = (tx >= 0) & (tx < res) & (ty >= 0) & (ty < res)  # outside the map: lit
         k = np.uint64(ty * res + tx) if inside else np.uint64(0)  # unsigned: no negative-index select
         # the test sits behind the occluder (paper, Fig. 1): a constant part, plus the depth a

@@ -152,6 +152,20 @@ def test_a_light_below_every_surface_leaves_each_sum_bit_for_bit_alone():
     assert (after[0][~covered] == 0).all() and np.signbit(after[0][~covered]).all()
 
 
+def test_a_huge_noise_radius_throws_every_lookup_outside_the_map_lit():
+    """Offsets of 1e30 texels land outside every map, which the spec counts as lit: the
+    visibility is 1 everywhere and nothing is NaN (no out-of-range float reaches an integer)."""
+    scene = sphere_scene(ground_cells=8, subdivisions=2)
+    cam = Camera((2.0, 3.0, 4.0), (0.0, 0.5, 0.0), fov_y=45.0, near=1.0, far=10.0, width=48, height=36)
+    g = rasterize(scene, cam)
+    lights = sample_probe(uniform_probe(1.0, width=32), 16)
+    plain = shade_global(scene, g, cam, lights, shadow_resolution=64)
+    assert (plain.visibility < 1).any()  # with the default radius the sphere does cast shadows
+    huge = shade_global(scene, g, cam, lights, shadow_resolution=64, noise_radius=1e30)
+    assert np.isfinite(huge.image).all()
+    assert (huge.visibility == 1.0).all()
+
+
 def test_noise_smooths_the_shadow_border():
     scene = sphere_scene(ground_cells=8, subdivisions=4)
     cam = top_camera(size=128)
