@@ -2,8 +2,8 @@
 
 Scenes: :func:`hybridocc.scene.sphere_scene` tessellated to about 10 k, 100 k and 1 M
 triangles (icosphere subdivisions and ground cells); 640 x 480, 512^2 maps, 16 SSAO samples.
-Rows: triangles at 128 lights, then lights 32 .. 4096 at 100 k triangles.  Each row is the
-fastest of ``--repeats`` frames after a warm-up.  From the rows the script fits
+Rows: triangles at 128 lights, then lights 32 .. 4096 at 100 k triangles.  Each stage's time is its
+fastest over ``--repeats`` rounds after a warm-up, a round rendering every row once.  From the rows the script fits
 
     shadow_maps  = a0 + c_l lights + c_tl (triangles x lights)   (per triangle-light cost)
     shadow_lookup = b0 + c_pl (covered pixels x lights)    (per pixel-light cost)
@@ -15,7 +15,7 @@ many): shadow_maps = a0 + c_l lights + c_tl (triangles x lights).  ``--from-json
 the table and fit from a saved ``scaling.json`` without measuring.  Writes ``benchmarks/results/scaling.md`` and
 ``scaling.json``.
 
-    python benchmarks/bench_scaling.py [--quick] [--repeats 2]
+    python benchmarks/bench_scaling.py [--quick] [--repeats 3]
 """
 import argparse
 import json
@@ -45,30 +45,29 @@ def fit(y, *x):
 
 
 def measure(rows, repeats):
+    """Each row's fastest time per stage over ``repeats`` rounds; a round renders every row
+    once, so that a noisy minute of a shared machine costs one repeat of each row instead of
+    every repeat of one row."""
     import hybridocc as ho
     from hybridocc.scenes import sphere_scene
 
-    scenes = {}
-    ho.render(sphere_scene(**SCENES["10k"]), lights=4, shadow_resolution=64)  # JIT warm-up
-    results = []
-    for name, lights in rows:
-        scene = scenes.setdefault(name, sphere_scene(**SCENES[name]))
-        best = None
-        for _ in range(repeats):
-            result = ho.render(scene, lights=lights)
-            frame = sum(result.timings[s] for s in STAGES)
-            if best is None or frame < best[0]:
-                best = (frame, {s: result.timings[s] for s in STAGES}, int((result["triangle_id"] >= 0).sum()))
-        frame, timings, covered = best
-        results.append(dict(scene=name, triangles=scene.triangle_count, lights=lights, covered_pixels=covered,
-                            frame_s=frame, timings=timings))
-        print(f"{name} {lights}: {frame:.3f} s", file=sys.stderr)
-    return results
+    scenes = {name: sphere_scene(**SCENES[name]) for name in dict.fromkeys(name for name, _ in rows)}
+    ho.render(scenes[rows[0][0]], lights=4, shadow_resolution=64)  # JIT warm-up
+    best, covered = [None] * len(rows), [0] * len(rows)
+    for round_ in range(repeats):
+        for k, (name, lights) in enumerate(rows):
+            result = ho.render(scenes[name], lights=lights)
+            times = {s: result.timings[s] for s in STAGES}
+            best[k] = times if best[k] is None else {s: min(best[k][s], times[s]) for s in STAGES}
+            covered[k] = int((result["triangle_id"] >= 0).sum())
+            print(f"round {round_ + 1}: {name} {lights}: {sum(times.values()):.3f} s", file=sys.stderr)
+    return [dict(scene=name, triangles=scenes[name].triangle_count, lights=lights, covered_pixels=px,
+                 frame_s=sum(times.values()), timings=times) for (name, lights), times, px in zip(rows, best, covered)]
 
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeats", type=int, default=2)
+    parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--quick", action="store_true", help="fewer, smaller rows (no 1 M, no more than 512 lights)")
     parser.add_argument("--from-json", help="rewrite scaling.md from this scaling.json instead of measuring")
     args = parser.parse_args()
@@ -91,7 +90,7 @@ def main():
         "",
         f"`python benchmarks/bench_scaling.py{' --quick' if args.quick else ''} --repeats {args.repeats}`; "
         f"{os.cpu_count()} CPUs; load average {load_before:.2f} before, {load_after:.2f} after.  Seconds, fastest "
-        "of the repeats.",
+        "of the repeats per stage (rounds over all rows; frame = the sum of the fastest stages).",
         "",
         "| triangles | lights | covered px | shadow maps | lookups | other stages | frame | ns per tri-light (maps) "
         "| ns per px-light (lookups) |",
