@@ -81,7 +81,7 @@ def look_up_row(n, px, py, pz, nx, ny, nz, noise_col, noise_row, size, shift, m,
     dx, dy, dz = d[0], d[1], d[2]
     e0, e1, e2 = e[0], e[1], e[2]
     slope = HALF_TEXEL_DIAGONAL + noise_radius
-    edge = np.float64(res)
+    res_f = np.float64(res)
     for j in range(n):
         cos_l = (nx[j] * dx + ny[j] * dy) + nz[j] * dz
         xs = ((m00 * px[j] + m01 * py[j]) + m02 * pz[j]) + m03
@@ -91,8 +91,8 @@ def look_up_row(n, px, py, pz, nx, ny, nz, noise_col, noise_row, size, shift, m,
         nc = nc - size if nc >= size else nc
         # clamped to [-1, R] before the conversion, which changes no texel index or outcome but
         # keeps a huge noise radius from converting an out-of-range float
-        tx = np.int64(np.floor(min(max(xs + noise_radius * np.float64(noise_row[np.uint64(2 * nc)]), -1.0), edge)))
-        ty = np.int64(np.floor(min(max(ys + noise_radius * np.float64(noise_row[np.uint64(2 * nc + 1)]), -1.0), edge)))
+        tx = np.int64(np.floor(min(max(xs + noise_radius * np.float64(noise_row[np.uint64(2 * nc)]), -1.0), res_f)))
+        ty = np.int64(np.floor(min(max(ys + noise_radius * np.float64(noise_row[np.uint64(2 * nc + 1)]), -1.0), res_f)))
         inside = (tx >= 0) & (tx < res) & (ty >= 0) & (ty < res)  # outside the map: lit
         k = np.uint64(ty * res + tx) if inside else np.uint64(0)  # unsigned: no negative-index select
         # the test sits behind the occluder (paper, Fig. 1): a constant part, plus the depth a
@@ -122,11 +122,12 @@ def accumulate_lights(position, normal, covered, directions, irradiance, weight,
     int64 noise-tile offsets per light (row, col); texel_size, depth_range (B,) float64.
     acc_rgb (H, W, 3), acc_weight, acc_visible (H, W) float64 are updated in place.
 
-    Worker w of ``workers`` (:func:`hybridocc._jit.worker_count` of H) takes rows w, w + workers, ...: neighbouring rows, which read
-    neighbouring texels of the same maps, run at the same time (rows in two halves ran 1.2x
-    slower).  Per row the covered pixels are gathered once into float64 columns (structure
-    of arrays) with their sums, every light of the batch is added by :func:`look_up_row`,
-    and the sums are written back.
+    Worker w of ``workers`` (:func:`hybridocc._jit.worker_count` of H) takes rows w,
+    w + workers, ...: neighbouring rows, which read neighbouring texels of the same maps, run
+    at the same time (the image in two halves ran 1.1-1.2x slower and balanced worse).  Per row
+    the covered pixels are gathered once into float64 columns (structure of arrays) with their
+    sums, every light of the batch is added by :func:`look_up_row`, and the sums are written
+    back; no bit depends on ``workers``.
     """
     height, width = covered.shape
     n_lights, res = maps.shape[0], maps.shape[1]
