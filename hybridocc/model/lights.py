@@ -16,6 +16,8 @@ Conventions (docs/probe_and_lights.md):
 
 Between 1 and ``MAX_LIGHTS`` = 4096 lights.
 """
+import threading
+from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
@@ -216,6 +218,36 @@ def _owners(probe, lights, omega):
     return owner
 
 
+#: :func:`sample_probe` keeps the texel owners of this many probe geometries (layout, size,
+#: rotation, light count), each of at most OWNER_CACHE_TEXELS texels: they do not depend on the
+#: radiance, so another frame, or another probe of the same shape, reuses them
+OWNER_CACHE_ENTRIES = 4
+OWNER_CACHE_TEXELS = 1024 * 1024
+_owner_cache = OrderedDict()
+_owner_lock = threading.Lock()
+
+
+def _probe_owners(probe, n):
+    """(solid angles, owners) of every texel (row-major) for n Fibonacci lights, from the cache
+    when a probe of the same geometry was sampled into n lights before.  Never handed out (a
+    caller could write into them); left writeable, because a read-only array is another Numba
+    type and would compile the binning kernel a second time."""
+    key = (probe.layout, probe.height, probe.width, probe.rotation, n)
+    with _owner_lock:
+        hit = _owner_cache.get(key)
+        if hit is not None:
+            _owner_cache.move_to_end(key)
+            return hit
+    omega = texel_solid_angles(probe).ravel()
+    owner = _owners(probe, fibonacci_directions(n), omega)
+    if omega.size <= OWNER_CACHE_TEXELS:
+        with _owner_lock:
+            _owner_cache[key] = (omega, owner)
+            while len(_owner_cache) > OWNER_CACHE_ENTRIES:
+                _owner_cache.popitem(last=False)
+    return omega, owner
+
+
 def sample_probe(probe, n):
     """Sample a probe into n directional lights ("sampling the light probe uniformly").
 
@@ -223,7 +255,8 @@ def sample_probe(probe, n):
     to its nearest light (:func:`texel_owners`: largest dot product, ties to the lowest index);
     a light's irradiance is the compensated float64 sum, in row-major texel order, of
     ``radiance * solid_angle`` over its texels.  A light that receives no texel (more lights
-    than texels) has zero irradiance.  Hence ``lights.irradiance.sum(axis=0)`` equals
+    than texels) has zero irradiance.  The owners depend only on the probe's layout, size and
+    rotation and on n, and are kept for a few such geometries (OWNER_CACHE_ENTRIES).  Hence ``lights.irradiance.sum(axis=0)`` equals
     ``probe_integral(probe)`` within float64 rounding.
 
     Parameters
@@ -245,11 +278,9 @@ def sample_probe(probe, n):
     """
     check_probe(probe)
     n = _check_count(n)
-    directions = fibonacci_directions(n)
-    omega = texel_solid_angles(probe).ravel()
-    owner = _owners(probe, directions, omega)
+    omega, owner = _probe_owners(probe, n)  # the geometry's part, kept for the next frame
     irradiance = binned_integrals(owner, probe.radiance.reshape(-1, 3), omega, n)
-    return Lights(directions, irradiance)
+    return Lights(fibonacci_directions(n), irradiance)
 
 
 __all__ = ["Lights", "MAX_LIGHTS", "fibonacci_directions", "sample_probe", "texel_owners"]

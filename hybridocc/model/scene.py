@@ -130,12 +130,17 @@ class Scene:
 
     def digest(self):
         """SHA-256 over the little-endian bytes of vertices, faces, normals and albedo, in that order
-        (a textured scene then adds uv, face_texture and every texture image)."""
+        (a textured scene then adds uv, face_texture and every texture image).  Computed once per
+        scene (its arrays are read-only) and kept: every render's manifest records it."""
+        known = self.__dict__.get("_digest")
+        if known is not None:
+            return known
         h = hashlib.sha256()
         extra = (self.uv, self.face_texture) + tuple(t.image for t in self.textures) if self.textures else ()
         for array in (self.vertices, self.faces, self.normals, self.albedo) + extra:
             h.update(np.ascontiguousarray(array).astype(array.dtype.newbyteorder("<")).tobytes())
-        return h.hexdigest()
+        object.__setattr__(self, "_digest", h.hexdigest())  # frozen dataclass: not a field
+        return self._digest
 
     def __repr__(self):
         lo, hi = self.bounds

@@ -24,6 +24,7 @@ Streaming: :func:`iter_shadow_batches` yields at most ``batch_size`` maps at a t
 is ``batch_size x R^2 x 4`` bytes whatever the number of lights.  A map depends only on its
 light, never on the batch it was drawn in.
 """
+import weakref
 from dataclasses import dataclass
 
 import numpy as np
@@ -126,8 +127,16 @@ def render_shadow_maps(scene, frames, indices=None, *, fill_rule="top-left"):
 
 
 def _frame_geometry(scene):
-    """What every light of a frame shares: the corners (9, T) of its drawable triangles."""
-    return K.triangle_corners(scene.vertices, K.drawable_triangles(scene.vertices, scene.faces))
+    """What every light of a frame shares: the corners (9, T) of its drawable triangles.  Kept
+    while the scene lives (its arrays are read-only), for the next frame or batch of lights."""
+    corners = _geometry_of.get(scene)
+    if corners is None:
+        corners = K.triangle_corners(scene.vertices, K.drawable_triangles(scene.vertices, scene.faces))
+        _geometry_of[scene] = corners
+    return corners
+
+
+_geometry_of = weakref.WeakKeyDictionary()  # Scene -> corners (9, T) float32
 
 
 def _draw(geometry, frames, indices, fill_code, maps=None):

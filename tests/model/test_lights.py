@@ -243,3 +243,49 @@ def test_sample_probe_wants_a_probe():
         sample_probe(np.ones((4, 8, 3)), 4)
     with pytest.raises(ParameterError):
         texel_owners(uniform_probe(width=8), np.ones((2, 2)))
+
+
+def _cold_sample(probe, n):
+    """sample_probe with the owner cache emptied first (what a fresh process computes)."""
+    from hybridocc.model import lights as L
+
+    L._owner_cache.clear()
+    return sample_probe(probe, n)
+
+
+def test_a_second_sampling_reuses_the_owners_and_gives_the_same_bits():
+    probe = default_probe(width=128)
+    cold = _cold_sample(probe, 37)
+    warm = sample_probe(probe, 37)
+    assert warm.irradiance.tobytes() == cold.irradiance.tobytes()
+    assert warm.directions.tobytes() == cold.directions.tobytes()
+
+
+def test_owners_are_shared_by_geometry_never_by_radiance_or_rotation():
+    """Two probes of one layout and size share owners, yet each keeps its own energy (the
+    lights sum to the probe's integral); a turned probe or another light count gets its own."""
+    from hybridocc.model import lights as L
+
+    sky = default_probe(width=128)
+    rng = np.random.default_rng(3)
+    other = Probe(rng.random(sky.radiance.shape).astype(np.float32), "latlong")
+    _cold_sample(sky, 16)
+    for probe in (other, sky):
+        lights = sample_probe(probe, 16)
+        assert len(L._owner_cache) == 1  # the second and third samplings were hits
+        assert np.allclose(lights.irradiance.sum(axis=0), probe_integral(probe), rtol=1e-12)
+    for probe, n in ((sky.rotated(30.0), 16), (sky, 17)):
+        assert sample_probe(probe, n).irradiance.tobytes() == _cold_sample(probe, n).irradiance.tobytes()
+
+
+def test_the_owner_cache_is_bounded():
+    from hybridocc.model import lights as L
+
+    L._owner_cache.clear()
+    probe = default_probe(width=64)
+    for n in range(1, L.OWNER_CACHE_ENTRIES + 3):
+        sample_probe(probe, n)
+    assert len(L._owner_cache) == L.OWNER_CACHE_ENTRIES
+    big = Probe(np.zeros((1025, 1026, 3), np.float32), "latlong")  # over OWNER_CACHE_TEXELS: not kept
+    sample_probe(big, 4)
+    assert all(key[1:3] != (1025, 1026) for key in L._owner_cache)

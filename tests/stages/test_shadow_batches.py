@@ -58,3 +58,25 @@ def test_any_light_order_and_worker_count_fill_each_light_s_own_map(setup):
 def test_worker_count_is_one_per_thread_at_most_one_per_light():
     assert K.worker_count(0) == 1 and K.worker_count(1) == 1
     assert K.worker_count(1000) == numba.get_num_threads()
+
+
+def test_a_scene_s_kept_geometry_follows_the_scene_and_dies_with_it():
+    """The corners kept per scene (shadow._frame_geometry) belong to that scene only: a moved
+    copy (with_vertices) draws what a fresh process draws for it, and a scene nobody holds any
+    more leaves nothing behind."""
+    import gc
+
+    from hybridocc.stages import shadow
+
+    scene = sphere_scene(subdivisions=2, ground_cells=8)
+    frames = fit_light_frames(sample_probe(uniform_probe(), 5).directions, scene.bounds, 32)
+    first = render_shadow_maps(scene, frames)
+    moved = scene.with_vertices(scene.vertices * np.float32(0.5))
+    kept_moved = render_shadow_maps(moved, frames)
+    shadow._geometry_of.clear()
+    np.testing.assert_array_equal(render_shadow_maps(moved, frames).view(np.uint32), kept_moved.view(np.uint32))
+    assert not np.array_equal(first, kept_moved)  # half the size: other maps
+    assert moved.digest() != scene.digest()
+    del scene, moved
+    gc.collect()
+    assert len(shadow._geometry_of) == 0
