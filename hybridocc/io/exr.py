@@ -50,9 +50,11 @@ EXR_MAX_THREADS = 8
 
 def _openexr():
     """The OpenEXR module, imported lazily (the rest of hybridocc does not need it).  On first
-    use its global thread pool is set to the usable CPUs (at most EXR_MAX_THREADS) unless the
-    caller already set one: a render's EXR compresses 1.6x faster on two cores.  Scanline
-    chunks are still written in order, so a file's bytes do not depend on the thread count."""
+    use, once per process, its global thread pool is set to the usable CPUs (at most
+    EXR_MAX_THREADS) if its count is 0 (the default, no pool; a caller's explicit 0 looks the
+    same, so set 0 again after this to keep no pool): a render's EXR compresses 1.6x faster on
+    two cores.  Scanline chunks are still written in order, so a file's bytes do not depend on
+    the thread count (docs/output_format.md)."""
     import OpenEXR
 
     global _EXR_THREADS_SET

@@ -5,6 +5,10 @@ A :class:`Scene` is one triangle soup in world space (right-handed, +Y up):
 * ``vertices`` (V, 3) float32, ``normals`` (V, 3) float32 unit per-vertex normals,
   ``albedo`` (V, 3) float32 linear RGB in [0, 1], ``faces`` (F, 3) int32 vertex indices.
 
+A Scene holds read-only copies of the arrays it is given (never views of the caller's
+buffers), so what is derived from it once -- its digest, the corners every shadow map reads --
+stays true while it lives.
+
 Triangles are double-sided: nothing here or downstream culls by winding.  Open, non-manifold
 meshes with duplicated faces or T-junctions are accepted as they are (nothing is merged,
 repaired or reordered), but NaN/Inf vertices, out-of-range indices, empty meshes and meshes
@@ -101,7 +105,7 @@ class Scene:
             return
         if not all(isinstance(t, Texture) for t in textures):
             raise SceneError(f"scene {self.name!r}: textures must be hybridocc Texture objects")
-        uv = np.ascontiguousarray(self.uv, np.float32) if self.uv is not None else None
+        uv = np.array(self.uv, np.float32, order="C", copy=True) if self.uv is not None else None
         if uv is None or uv.shape != (len(self.vertices), 2):
             raise SceneError(f"scene {self.name!r}: uv must have shape ({len(self.vertices)}, 2), got "
                              f"{None if uv is None else uv.shape}")
@@ -111,7 +115,7 @@ class Scene:
                              f"(first: vertex {int(np.argmax(bad))})")
         if (np.abs(uv) > MAX_UV).any():
             raise SceneError(f"scene {self.name!r}: texture coordinates (UVs) must lie in [-{MAX_UV}, {MAX_UV}]")
-        ft = np.ascontiguousarray(self.face_texture, np.int32) if self.face_texture is not None else None
+        ft = np.array(self.face_texture, np.int32, order="C", copy=True) if self.face_texture is not None else None
         if ft is None or ft.shape != (len(self.faces),) or ft.min() < -1 or ft.max() >= len(textures):
             raise SceneError(f"scene {self.name!r}: face_texture must be ({len(self.faces)},) indices in "
                              f"[-1, {len(textures) - 1}]")
@@ -131,7 +135,8 @@ class Scene:
     def digest(self):
         """SHA-256 over the little-endian bytes of vertices, faces, normals and albedo, in that order
         (a textured scene then adds uv, face_texture and every texture image).  Computed once per
-        scene (its arrays are read-only) and kept: every render's manifest records it."""
+        scene and kept (the scene holds read-only copies of its arrays): every render's manifest
+        records it."""
         known = self.__dict__.get("_digest")
         if known is not None:
             return known
@@ -155,7 +160,9 @@ class Scene:
 
 
 def _numeric(values, dtype, what, name):
-    """``values`` as a contiguous array of ``dtype``; anything that is not numbers is a SceneError."""
+    """``values`` as a new contiguous array of ``dtype`` (a copy even when ``values`` already is
+    one: the scene's digest and shadow-map corners are kept, so the caller must not be able to
+    change its arrays through a shared buffer); anything that is not numbers is a SceneError."""
     if isinstance(values, (str, bytes)):
         raise SceneError(f"scene {name!r}: {what} must be an array of numbers, got {type(values).__name__}")
     try:
@@ -165,7 +172,7 @@ def _numeric(values, dtype, what, name):
                 raise SceneError(f"scene {name!r}: {what} must be integer vertex indices, got dtype {array.dtype}")
             if array.size and (array.min() < np.iinfo(np.int32).min or array.max() > np.iinfo(np.int32).max):
                 raise SceneError(f"scene {name!r}: {what} hold indices beyond int32")
-        return np.ascontiguousarray(values, dtype)
+        return np.array(values, dtype, order="C", copy=True)  # its own copy: nobody can write into it
     except (TypeError, ValueError, OverflowError) as exc:
         if isinstance(exc, SceneError):
             raise

@@ -27,7 +27,7 @@ class Texture:
     wrap_t: str = "repeat"
 
     def __post_init__(self):
-        img = np.ascontiguousarray(self.image, np.float32)
+        img = np.array(self.image, np.float32, order="C", copy=True)  # its own: scenes keep their digest
         if img.ndim != 3 or img.shape[2] != 3 or img.shape[0] < 1 or img.shape[1] < 1:
             raise SceneError(f"texture image must be a non-empty (H, W, 3) array, got shape {np.shape(self.image)}")
         if not np.isfinite(img).all() or (img < 0).any() or (img > 1).any():

@@ -90,9 +90,9 @@ def look_up_row(n, px, py, pz, nx, ny, nz, noise_col, noise_row, size, shift, m,
         nc = noise_col[j] + shift  # (col + shift) mod S without a division per lane
         nc = nc - size if nc >= size else nc
         # clamped to [-1, R] before the conversion, which changes no texel index or outcome but
-        # keeps a huge noise radius from converting an out-of-range float
-        tx = np.int64(np.floor(min(max(xs + noise_radius * np.float64(noise_row[np.uint64(2 * nc)]), -1.0), res_f)))
-        ty = np.int64(np.floor(min(max(ys + noise_radius * np.float64(noise_row[np.uint64(2 * nc + 1)]), -1.0), res_f)))
+        # converts no out-of-range float (a huge noise radius) and no NaN (max(-1, NaN) is -1)
+        tx = np.int64(np.floor(min(max(-1.0, xs + noise_radius * np.float64(noise_row[np.uint64(2 * nc)])), res_f)))
+        ty = np.int64(np.floor(min(max(-1.0, ys + noise_radius * np.float64(noise_row[np.uint64(2 * nc + 1)])), res_f)))
         inside = (tx >= 0) & (tx < res) & (ty >= 0) & (ty < res)  # outside the map: lit
         k = np.uint64(ty * res + tx) if inside else np.uint64(0)  # unsigned: no negative-index select
         # the test sits behind the occluder (paper, Fig. 1): a constant part, plus the depth a
@@ -119,8 +119,9 @@ def accumulate_lights(position, normal, covered, directions, irradiance, weight,
     covered (H, W) bool;
     directions, irradiance (B, 3) float64; weight (B,) float64 luminance of irradiance;
     matrices (B, 3, 4) float64; maps (B, R, R) float32; noise (S, S, 2) float32; shifts (B, 2)
-    int64 noise-tile offsets per light (row, col); texel_size, depth_range (B,) float64.
-    acc_rgb (H, W, 3), acc_weight, acc_visible (H, W) float64 are updated in place.
+    int64 noise-tile offsets per light (row, col); texel_size, depth_range (B,) float64; workers
+    >= 1.  acc_rgb (H, W, 3), acc_weight, acc_visible (H, W) float64 are updated in place.  All
+    arrays C-contiguous (maps and noise are addressed flat).
 
     Worker w of ``workers`` (:func:`hybridocc._jit.worker_count` of H) takes rows w,
     w + workers, ...: neighbouring rows, which read neighbouring texels of the same maps, run

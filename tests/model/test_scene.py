@@ -104,3 +104,25 @@ def test_the_shipped_gltf_scene_graph_loads_with_its_materials():
     assert len(colours) == 4  # floor, pillars, lintel, ball
     ball = srgb_to_linear(np.array([70, 110, 200]) / 255.0)
     assert np.isclose(colours, ball, atol=1e-5).all(axis=1).any()
+
+
+def test_a_scene_keeps_its_own_copy_so_its_digest_and_shadow_corners_stay_true():
+    """A Scene built from the caller's contiguous float32 buffer must not see later writes to
+    that buffer: its digest (kept after the first call) and the maps drawn from it (corners
+    kept per scene) stay those of the values it was given."""
+    from hybridocc.model.scene import Scene
+    from hybridocc.model.lights import sample_probe
+    from hybridocc.model.probe import uniform_probe
+    from hybridocc.stages.shadow import fit_light_frames, render_shadow_maps
+
+    base = sphere_scene(subdivisions=1, ground_cells=2)
+    buf = base.vertices.copy()  # writeable, contiguous float32: a view-free path into Scene
+    ids = base.faces.copy()
+    scene = Scene(buf, ids, base.normals, base.albedo)
+    frames = fit_light_frames(sample_probe(uniform_probe(), 3).directions, scene.bounds, 16)
+    digest, maps = scene.digest(), render_shadow_maps(scene, frames)
+    buf *= 0.5
+    ids[:] = ids[:, ::-1]
+    assert scene.digest() == digest == Scene(base.vertices, base.faces, base.normals, base.albedo).digest()
+    np.testing.assert_array_equal(render_shadow_maps(scene, frames).view(np.uint32), maps.view(np.uint32))
+    assert not np.shares_memory(scene.vertices, buf) and not scene.vertices.flags.writeable

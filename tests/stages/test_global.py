@@ -152,9 +152,38 @@ def test_a_light_below_every_surface_leaves_each_sum_bit_for_bit_alone():
     assert (after[0][~covered] == 0).all() and np.signbit(after[0][~covered]).all()
 
 
-def test_a_huge_noise_radius_throws_every_lookup_outside_the_map_lit():
-    """Offsets of 1e30 texels land outside every map, which the spec counts as lit: the
-    visibility is 1 everywhere and nothing is NaN (no out-of-range float reaches an integer)."""
+def _one_lookup(noise_radius, position, noise_x=0.6):
+    """One pixel, one light straight along its normal (c = 1 exactly, so tan = 0 and, with no
+    constant bias, no bias at all), over a 4 x 4 map at depth 0 everywhere (an occluder in
+    front of every point at depth 0.5); returns the pixel's added visibility sum (0 or 1)."""
+    from hybridocc.stages import _shading_kernels as K
+
+    column = lambda v: np.array([v], np.float64)  # noqa: E731
+    sums = [np.zeros(1) for _ in range(5)]
+    m = np.array([[4.0, 0.0, 0.0, 0.0], [0.0, 0.0, 4.0, 0.0], [0.0, 0.0, 0.0, 0.5]])  # x = 4 p_x, y = 4 p_z, z = 0.5
+    K.look_up_row(1, column(position[0]), column(position[1]), column(position[2]), column(0.0), column(1.0),
+                  column(0.0), np.zeros(1, np.int64), np.array([noise_x, 0.0], np.float32), 1, 0, m,
+                  np.array([0.0, 1.0, 0.0]), np.ones(3), 1.0, np.zeros(16, np.float32), 4, noise_radius, 0.0, 1.0,
+                  1.0, *sums)
+    assert sums[3][0] == 1.0  # the weight: c = 1
+    return sums[4][0]
+
+
+def test_a_lookup_thrown_far_outside_the_map_is_lit_and_one_inside_is_not():
+    """The spec counts a lookup outside the map as lit, however far outside: offsets of 1e30
+    texels either way, an infinite and a NaN position all read nothing (the kernel clamps the
+    position to [-1, R] before it becomes an index) -- against the control, the same pixel
+    with no noise, which reads the occluder and is shadowed."""
+    assert _one_lookup(0.0, (0.5, 0.0, 0.5)) == 0.0  # texel (2, 2): depth 0 < 0.5, shadowed
+    assert _one_lookup(1e30, (0.5, 0.0, 0.5)) == 1.0
+    assert _one_lookup(1e30, (0.5, 0.0, 0.5), noise_x=-0.6) == 1.0
+    assert _one_lookup(0.0, (np.inf, 0.0, 0.5)) == 1.0
+    assert _one_lookup(0.0, (np.nan, 0.0, 0.5)) == 1.0
+
+
+def test_a_huge_noise_radius_gives_a_lit_image_without_nan():
+    """Through the whole global pass: 1e30 texels of noise (and the bias that grows with it)
+    leave every pixel lit and nothing NaN."""
     scene = sphere_scene(ground_cells=8, subdivisions=2)
     cam = Camera((2.0, 3.0, 4.0), (0.0, 0.5, 0.0), fov_y=45.0, near=1.0, far=10.0, width=48, height=36)
     g = rasterize(scene, cam)

@@ -61,22 +61,27 @@ def test_worker_count_is_one_per_thread_at_most_one_per_light():
 
 
 def test_a_scene_s_kept_geometry_follows_the_scene_and_dies_with_it():
-    """The corners kept per scene (shadow._frame_geometry) belong to that scene only: a moved
-    copy (with_vertices) draws what a fresh process draws for it, and a scene nobody holds any
-    more leaves nothing behind."""
+    """The corners kept per scene (shadow._geometry_of) belong to that scene only: a moved
+    copy (with_vertices) draws what the kernel draws from freshly made corners, and scenes
+    nobody holds any more leave nothing behind."""
     import gc
 
     from hybridocc.stages import shadow
 
+    gc.collect()
+    before = len(shadow._geometry_of)
     scene = sphere_scene(subdivisions=2, ground_cells=8)
     frames = fit_light_frames(sample_probe(uniform_probe(), 5).directions, scene.bounds, 32)
     first = render_shadow_maps(scene, frames)
     moved = scene.with_vertices(scene.vertices * np.float32(0.5))
     kept_moved = render_shadow_maps(moved, frames)
-    shadow._geometry_of.clear()
-    np.testing.assert_array_equal(render_shadow_maps(moved, frames).view(np.uint32), kept_moved.view(np.uint32))
+    assert len(shadow._geometry_of) == before + 2
+    cold = np.empty_like(kept_moved)  # no cache: corners made here from moved's own arrays
+    corners = K.triangle_corners(moved.vertices, K.drawable_triangles(moved.vertices, moved.faces))
+    K.draw_depth_maps(corners, np.ascontiguousarray(frames.matrices), np.arange(len(frames)), 1, K.FILL_TOP_LEFT,
+                      K.FLOAT_EXACT_SNAP, cold)
+    np.testing.assert_array_equal(cold.view(np.uint32), kept_moved.view(np.uint32))
     assert not np.array_equal(first, kept_moved)  # half the size: other maps
-    assert moved.digest() != scene.digest()
     del scene, moved
     gc.collect()
-    assert len(shadow._geometry_of) == 0
+    assert len(shadow._geometry_of) == before
