@@ -41,7 +41,6 @@ ngjit_parallel = nb.njit(parallel=True, **JIT_OPTIONS)
 ngjit_distinct = nb.njit(pipeline_class=_DistinctArraysCompiler, **JIT_OPTIONS)
 
 
-
 def worker_count(n):
     """How many workers a kernel deals n items (lights, rows) to: one per Numba thread, at most
     n, at least 1.  Passed in from Python (``numba.get_num_threads`` inside a kernel would make

@@ -44,8 +44,9 @@ _RESERVED_ATTRIBUTES = frozenset({
 _UINT_STORED = {"int32": None, "uint32": None, "uint16": 0xFFFF, "uint8": 0xFF, "bool": 1}
 
 
-#: most threads OpenEXR compresses a file with (its own pool; 0, its default, is one thread)
+#: most threads OpenEXR's own pool compresses a file with (its default count, 0, means no pool)
 EXR_MAX_THREADS = 8
+_EXR_THREADS_SET = False  # whether _openexr has looked at the pool yet (once per process)
 
 
 def _openexr():
@@ -64,9 +65,6 @@ def _openexr():
             cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
             OpenEXR.set_global_thread_count(min(cpus, EXR_MAX_THREADS))
     return OpenEXR
-
-
-_EXR_THREADS_SET = False
 
 
 def _compression_enum(OpenEXR, compression):

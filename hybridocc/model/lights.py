@@ -255,9 +255,10 @@ def sample_probe(probe, n):
     to its nearest light (:func:`texel_owners`: largest dot product, ties to the lowest index);
     a light's irradiance is the compensated float64 sum, in row-major texel order, of
     ``radiance * solid_angle`` over its texels.  A light that receives no texel (more lights
-    than texels) has zero irradiance.  The owners depend only on the probe's layout, size and
-    rotation and on n, and are kept for a few such geometries (OWNER_CACHE_ENTRIES).  Hence ``lights.irradiance.sum(axis=0)`` equals
-    ``probe_integral(probe)`` within float64 rounding.
+    than texels) has zero irradiance.  Hence ``lights.irradiance.sum(axis=0)`` equals
+    ``probe_integral(probe)`` within float64 rounding.  The owners depend only on the probe's
+    layout, size and rotation and on n, and are kept for a few such geometries
+    (OWNER_CACHE_ENTRIES).
 
     Parameters
     ----------
