@@ -210,22 +210,22 @@ def triangle_corners(vertices, tri):
 
 #: the shadow-map rows drawn as one vector of this many texels (:func:`draw_depth_map`)
 VECTOR_LANES = 8
-#: snapped |X|, |Y| up to this (2^24, i.e. 65536 texels) keep every edge function of a texel
-#: centre in a map (R <= 8192) below 2^51, so float64 evaluates it exactly
+#: snapped |X|, |Y| up to this (2^24, i.e. 65536 texels) keep every snapped coordinate, box
+#: bound, area and edge function of a texel centre in a map (R <= 8192) an integer below 2^51,
+#: so float64 evaluates them exactly (the vector set-up and drawing); beyond it, int64
 FLOAT_EXACT_SNAP = 2.0 ** 24 / SUBPIXELS
 #: triangles set up at a time (:func:`set_up_triangles`): their records stay in L1
 SETUP_CHUNK = 128
-#: rows of the int64 record of a triangle: its kind, the first column of its window, its box,
-#: and per edge the value at (first, row0), the steps per column and row, the ownership bias
+#: rows of the int64 record of a triangle: its kind, the first column of its window, its box
 REC_KIND, REC_FIRST, REC_ROW0, REC_ROW1, REC_COL0, REC_COL1 = 0, 1, 2, 3, 4, 5
-REC_R, REC_A, REC_B, REC_O = 6, 9, 12, 15
-INT_RECORD = 18
-#: rows of the float64 record: the three depth slopes z_k / A, then R, A, B, O as float64
+INT_RECORD = 6
+#: rows of the float64 record: the three depth slopes z_k / A, then per edge the value at
+#: (first, row0), the steps per column and row and the ownership bias (exact integers)
 FREC_S, FREC_R, FREC_A, FREC_B, FREC_O = 0, 3, 6, 9, 12
 FLOAT_RECORD = 15
 #: triangle kinds: nothing to draw; 1 .. SHORT_ROWS: one window of VECTOR_LANES columns, that
 #: many rows; a taller box in one window; an exact box wider than one window; any box of a
-#: triangle beyond FLOAT_EXACT_SNAP (texel by texel in int64)
+#: triangle beyond FLOAT_EXACT_SNAP (set up again and drawn texel by texel in int64)
 KIND_SKIP = 0
 SHORT_ROWS = 4
 KIND_TALL = SHORT_ROWS + 1
@@ -234,20 +234,40 @@ KIND_INT64 = SHORT_ROWS + 3
 N_KINDS = SHORT_ROWS + 4
 
 
-@ngjit
-def snap_clamped(value, limit):
-    """:func:`snap` of value clamped to [-limit, limit] (so that no out-of-range float is
-    converted; a corner beyond the guard is dropped anyway)."""
-    return snap(min(max(value, -limit), limit))
+@nb.njit(inline="always", **JIT_OPTIONS)
+def snap_exact(value, limit):
+    """:func:`snap` of value clamped to [-limit, limit], kept in float64: ``rint(256 v)`` is an
+    integer-valued double, the same integer (so no out-of-range float is ever converted; a
+    corner beyond the guard is dropped anyway)."""
+    return np.rint(min(max(value, -limit), limit) * SUBPIXELS)
 
 
 @nb.njit(inline="always", **JIT_OPTIONS)
-def store_edge(ints, floats, k, i, r, a, b, o):
-    """Edge k of triangle i into its records (int64, and float64 for the vector rows)."""
-    ints[(REC_R + k) * SETUP_CHUNK + i], ints[(REC_A + k) * SETUP_CHUNK + i] = r, a
-    ints[(REC_B + k) * SETUP_CHUNK + i], ints[(REC_O + k) * SETUP_CHUNK + i] = b, o
-    floats[(FREC_R + k) * SETUP_CHUNK + i], floats[(FREC_A + k) * SETUP_CHUNK + i] = np.float64(r), np.float64(a)
-    floats[(FREC_B + k) * SETUP_CHUNK + i], floats[(FREC_O + k) * SETUP_CHUNK + i] = np.float64(b), np.float64(o)
+def texel_span(lo, hi, first, last):
+    """:func:`pixel_span` of integer-valued doubles, as int64: ``ceil((lo - 128) / 256)`` and
+    ``floor((hi - 128) / 256)``, clamped to [first, last] (exact: a power-of-two scale; the
+    clamp before the conversion keeps it in range)."""
+    lo = max(np.float64(first), np.ceil((lo - HALF_PIXEL) * (1.0 / SUBPIXELS)))
+    hi = min(np.float64(last), np.floor((hi - HALF_PIXEL) * (1.0 / SUBPIXELS)))
+    return np.int64(lo), np.int64(hi)
+
+
+@nb.njit(inline="always", **JIT_OPTIONS)
+def transform_corner(corners, t, c, m, limit):
+    """Corner c of triangle t (:func:`triangle_corners`) under light matrix m (3, 4): snapped
+    X, Y (int64) and the depth z (float64) -- the int64 path's set-up, one triangle at a time."""
+    u, v, w = np.float64(corners[3 * c, t]), np.float64(corners[3 * c + 1, t]), np.float64(corners[3 * c + 2, t])
+    x = affine(m[0, 0], m[0, 1], m[0, 2], m[0, 3], u, v, w)
+    y = affine(m[1, 0], m[1, 1], m[1, 2], m[1, 3], u, v, w)
+    return (np.int64(snap_exact(x, limit)), np.int64(snap_exact(y, limit)),
+            affine(m[2, 0], m[2, 1], m[2, 2], m[2, 3], u, v, w))
+
+
+@nb.njit(inline="always", **JIT_OPTIONS)
+def store_edge(floats, k, i, r, a, b, o):
+    """Edge k of triangle i into its float64 record."""
+    floats[(FREC_R + k) * SETUP_CHUNK + i], floats[(FREC_A + k) * SETUP_CHUNK + i] = r, a
+    floats[(FREC_B + k) * SETUP_CHUNK + i], floats[(FREC_O + k) * SETUP_CHUNK + i] = b, np.float64(o)
 
 
 @ngjit_distinct
@@ -259,8 +279,12 @@ def set_up_triangles(corners, start, count, matrix, limit, exact_limit, lanes, l
     SETUP_CHUNK) int64 and floats (FLOAT_RECORD x SETUP_CHUNK) float64 (field f of triangle i
     at ``f * SETUP_CHUNK + i``).  Straight-line code with selects: LLVM vectorises the loop.
 
-    Kinds: KIND_SKIP for a corner outside |x|, |y| <= limit (or NaN), a box without texel
-    centres or a zero area; KIND_INT64 for a corner beyond exact_limit; else by the box."""
+    All in float64: for a triangle within exact_limit every snapped coordinate, box bound, area
+    and edge value is an integer below 2^51, so each operation is exact and gives section 5's
+    int64 value (the products and sums of int64 integers, converted).  Kinds: KIND_SKIP for a
+    corner outside |x|, |y| <= limit (or NaN), a box without texel centres or a zero area;
+    KIND_INT64 for a corner beyond exact_limit (its float record is not used: the int64 path
+    sets it up again); else by the box."""
     m00, m01, m02, m03 = matrix[0, 0], matrix[0, 1], matrix[0, 2], matrix[0, 3]
     m10, m11, m12, m13 = matrix[1, 0], matrix[1, 1], matrix[1, 2], matrix[1, 3]
     m20, m21, m22, m23 = matrix[2, 0], matrix[2, 1], matrix[2, 2], matrix[2, 3]
@@ -278,11 +302,11 @@ def set_up_triangles(corners, start, count, matrix, limit, exact_limit, lanes, l
         reach = max(max(max(abs(tx0), abs(ty0)), max(abs(tx1), abs(ty1))), max(abs(tx2), abs(ty2)))
         valid = ((abs(tx0) <= limit) & (abs(ty0) <= limit) & (abs(tx1) <= limit)  # False for NaN
                  & (abs(ty1) <= limit) & (abs(tx2) <= limit) & (abs(ty2) <= limit))
-        x0, y0 = snap_clamped(tx0, limit), snap_clamped(ty0, limit)
-        x1, y1 = snap_clamped(tx1, limit), snap_clamped(ty1, limit)
-        x2, y2 = snap_clamped(tx2, limit), snap_clamped(ty2, limit)
-        col0, col1 = pixel_span(min(x0, min(x1, x2)), max(x0, max(x1, x2)), 0, last_col)
-        row0, row1 = pixel_span(min(y0, min(y1, y2)), max(y0, max(y1, y2)), 0, last_row)
+        x0, y0 = snap_exact(tx0, limit), snap_exact(ty0, limit)
+        x1, y1 = snap_exact(tx1, limit), snap_exact(ty1, limit)
+        x2, y2 = snap_exact(tx2, limit), snap_exact(ty2, limit)
+        col0, col1 = texel_span(min(x0, min(x1, x2)), max(x0, max(x1, x2)), 0, last_col)
+        row0, row1 = texel_span(min(y0, min(y1, y2)), max(y0, max(y1, y2)), 0, last_row)
         area = (x1 - x0) * (y2 - y0) - (y1 - y0) * (x2 - x0)
         neg = area < 0  # orient so that the area is positive: swap corners 1 and 2
         x1, x2 = (x2, x1) if neg else (x1, x2)
@@ -292,27 +316,26 @@ def set_up_triangles(corners, start, count, matrix, limit, exact_limit, lanes, l
         exact = reach <= exact_limit
         narrow = exact & (col1 - col0 < lanes)
         first = min(col0, last_col + 1 - lanes) if narrow else col0  # the window's first column
-        cx = first * SUBPIXELS + HALF_PIXEL
-        cy = row0 * SUBPIXELS + HALF_PIXEL
+        cx = np.float64(first * SUBPIXELS + HALF_PIXEL)
+        cy = np.float64(row0 * SUBPIXELS + HALF_PIXEL)
         a0, b0, r0, o0 = edge_setup(x1, y1, x2, y2, cx, cy, fill_rule)  # opposite corner 0
         a1, b1, r1, o1 = edge_setup(x2, y2, x0, y0, cx, cy, fill_rule)
         a2, b2, r2, o2 = edge_setup(x0, y0, x1, y1, cx, cy, fill_rule)
         rows = row1 - row0 + 1
         kind = (rows if rows <= SHORT_ROWS else KIND_TALL) if narrow else (KIND_WIDE if exact else KIND_INT64)
-        drawn = valid & (col0 <= col1) & (row0 <= row1) & (area != 0)
+        drawn = valid & (col0 <= col1) & (row0 <= row1) & ((area != 0) | ~exact)  # int64: its own area test
         ints[REC_KIND * SETUP_CHUNK + i] = kind if drawn else KIND_SKIP
         ints[REC_FIRST * SETUP_CHUNK + i] = first
         ints[REC_ROW0 * SETUP_CHUNK + i] = row0
         ints[REC_ROW1 * SETUP_CHUNK + i] = row1
         ints[REC_COL0 * SETUP_CHUNK + i] = col0
         ints[REC_COL1 * SETUP_CHUNK + i] = col1
-        store_edge(ints, floats, 0, i, r0, a0, b0, o0)
-        store_edge(ints, floats, 1, i, r1, a1, b1, o1)
-        store_edge(ints, floats, 2, i, r2, a2, b2, o2)
-        fa = np.float64(area)  # zero only for skipped triangles (error_model numpy: no raise)
-        floats[FREC_S * SETUP_CHUNK + i] = z0 / fa
-        floats[(FREC_S + 1) * SETUP_CHUNK + i] = z1 / fa
-        floats[(FREC_S + 2) * SETUP_CHUNK + i] = z2 / fa
+        store_edge(floats, 0, i, r0, a0, b0, o0)
+        store_edge(floats, 1, i, r1, a1, b1, o1)
+        store_edge(floats, 2, i, r2, a2, b2, o2)
+        floats[FREC_S * SETUP_CHUNK + i] = z0 / area  # zero area only when skipped (error_model numpy: no raise)
+        floats[(FREC_S + 1) * SETUP_CHUNK + i] = z1 / area
+        floats[(FREC_S + 2) * SETUP_CHUNK + i] = z2 / area
 
 
 @nb.njit(inline="always", **JIT_OPTIONS)
@@ -363,25 +386,21 @@ def draw_window_lists(flat, r_map, lanes, ints, floats, lists, counts):
 
 
 @nb.njit(inline="always", **JIT_OPTIONS)
-def draw_box(flat, r_map, lanes, ints, floats, i, windows):
-    """Triangle i texel by texel in int64 (``windows`` False: one branch per texel, a centre is
-    inside when the sign bit of ``(E_0 - o_0) | (E_1 - o_1) | (E_2 - o_2)`` is clear), or
-    (``windows``: exact triangles) in windows of ``lanes`` columns as in
+def draw_wide_box(flat, r_map, lanes, ints, floats, i):
+    """Triangle i (KIND_WIDE, exact) in windows of ``lanes`` columns per row, as in
     :func:`draw_window_rows`; boxes of SPAN_MIN_WIDTH columns or more only on the columns
-    :func:`span_bound` leaves in each row."""
+    :func:`span_bound` leaves in each row (its float64 estimates of exact values)."""
     row0, row1 = field(ints, REC_ROW0, i), field(ints, REC_ROW1, i)
     col0, col1 = field(ints, REC_COL0, i), field(ints, REC_COL1, i)
-    r0, r1, r2 = field(ints, REC_R, i), field(ints, REC_R + 1, i), field(ints, REC_R + 2, i)
-    a0, a1, a2 = field(ints, REC_A, i), field(ints, REC_A + 1, i), field(ints, REC_A + 2, i)
-    b0, b1, b2 = field(ints, REC_B, i), field(ints, REC_B + 1, i), field(ints, REC_B + 2, i)
-    o0, o1, o2 = field(ints, REC_O, i), field(ints, REC_O + 1, i), field(ints, REC_O + 2, i)
-    fa0, fa1, fa2 = field(floats, FREC_A, i), field(floats, FREC_A + 1, i), field(floats, FREC_A + 2, i)
-    fo0, fo1, fo2 = field(floats, FREC_O, i), field(floats, FREC_O + 1, i), field(floats, FREC_O + 2, i)
+    r0, r1, r2 = field(floats, FREC_R, i), field(floats, FREC_R + 1, i), field(floats, FREC_R + 2, i)
+    a0, a1, a2 = field(floats, FREC_A, i), field(floats, FREC_A + 1, i), field(floats, FREC_A + 2, i)
+    b0, b1, b2 = field(floats, FREC_B, i), field(floats, FREC_B + 1, i), field(floats, FREC_B + 2, i)
+    o0, o1, o2 = field(floats, FREC_O, i), field(floats, FREC_O + 1, i), field(floats, FREC_O + 2, i)
     s0, s1, s2 = field(floats, FREC_S, i), field(floats, FREC_S + 1, i), field(floats, FREC_S + 2, i)
     wide = col1 - col0 >= SPAN_MIN_WIDTH
-    i0 = 1.0 / fa0 if wide and a0 != 0 else 0.0
-    i1 = 1.0 / fa1 if wide and a1 != 0 else 0.0
-    i2 = 1.0 / fa2 if wide and a2 != 0 else 0.0
+    i0 = 1.0 / a0 if wide and a0 != 0 else 0.0
+    i1 = 1.0 / a1 if wide and a1 != 0 else 0.0
+    i2 = 1.0 / a2 if wide and a2 != 0 else 0.0
     row_start = np.uint64(row0 * r_map)
     for _ in range(row0, row1 + 1):
         lo, hi = col0, col1
@@ -389,31 +408,59 @@ def draw_box(flat, r_map, lanes, ints, floats, i, windows):
             lo, hi = span_bound(r0, a0, o0, i0, col0, lo, hi)
             lo, hi = span_bound(r1, a1, o1, i1, col0, lo, hi)
             lo, hi = span_bound(r2, a2, o2, i2, col0, lo, hi)
-        if windows:  # draw_window_rows' lane loop written out (a shared inline helper: +2-3 s compile)
-            for left in range(lo, hi + 1, lanes):
-                first = min(left, r_map - lanes)  # at the right border windows overlap: min is idempotent
-                d = first - col0
-                f0, f1, f2 = np.float64(r0 + a0 * d), np.float64(r1 + a1 * d), np.float64(r2 + a2 * d)
-                base = row_start + np.uint64(first)
-                for j in range(lanes):
-                    fj = np.float64(j)
-                    v0, v1, v2 = f0 + fa0 * fj, f1 + fa1 * fj, f2 + fa2 * fj
-                    z = np.float32((v0 * s0 + v1 * s1) + v2 * s2)
-                    k = base + np.uint64(j)
-                    old = flat[k]
-                    flat[k] = z if (v0 >= fo0) & (v1 >= fo1) & (v2 >= fo2) & (z < old) else old
-        else:
-            d = lo - col0
-            v0, v1, v2 = r0 + a0 * d, r1 + a1 * d, r2 + a2 * d
-            for col in range(lo, hi + 1):
-                if ((v0 - o0) | (v1 - o1) | (v2 - o2)) >= 0:  # inside all three edges
-                    z = depth_at(v0, v1, v2, s0, s1, s2)
-                    k = row_start + np.uint64(col)
-                    if z < flat[k]:
-                        flat[k] = z
-                v0 += a0
-                v1 += a1
-                v2 += a2
+        # draw_window_rows' lane loop written out (a shared inline helper: +2-3 s compile)
+        for left in range(lo, hi + 1, lanes):
+            first = min(left, r_map - lanes)  # at the right border windows overlap: min is idempotent
+            d = np.float64(first - col0)
+            f0, f1, f2 = r0 + a0 * d, r1 + a1 * d, r2 + a2 * d  # exact integers
+            base = row_start + np.uint64(first)
+            for j in range(lanes):
+                fj = np.float64(j)
+                v0, v1, v2 = f0 + a0 * fj, f1 + a1 * fj, f2 + a2 * fj
+                z = np.float32((v0 * s0 + v1 * s1) + v2 * s2)
+                k = base + np.uint64(j)
+                old = flat[k]
+                flat[k] = z if (v0 >= o0) & (v1 >= o1) & (v2 >= o2) & (z < old) else old
+        row_start += np.uint64(r_map)
+        r0 += b0
+        r1 += b1
+        r2 += b2
+
+
+@nb.njit(inline="always", **JIT_OPTIONS)
+def draw_int64_triangle(flat, r_map, last_row, corners, t, matrix, limit, fill_rule):
+    """Triangle t of corners (a corner beyond FLOAT_EXACT_SNAP, or every triangle when the
+    tests ask) set up again by sections 4-6 in int64 and drawn texel by texel: one branch per
+    texel, a centre is inside when the sign bit of ``(E_0 - o_0) | (E_1 - o_1) | (E_2 - o_2)``
+    is clear."""
+    x0, y0, z0 = transform_corner(corners, t, 0, matrix, limit)
+    x1, y1, z1 = transform_corner(corners, t, 1, matrix, limit)
+    x2, y2, z2 = transform_corner(corners, t, 2, matrix, limit)
+    col0, col1 = pixel_span(min(x0, min(x1, x2)), max(x0, max(x1, x2)), 0, r_map - 1)
+    row0, row1 = pixel_span(min(y0, min(y1, y2)), max(y0, max(y1, y2)), 0, last_row)
+    area = (x1 - x0) * (y2 - y0) - (y1 - y0) * (x2 - x0)
+    if area == 0:
+        return
+    if area < 0:  # orient so that the area is positive: swap corners 1 and 2
+        x1, y1, z1, x2, y2, z2, area = x2, y2, z2, x1, y1, z1, -area
+    cx, cy = col0 * SUBPIXELS + HALF_PIXEL, row0 * SUBPIXELS + HALF_PIXEL
+    a0, b0, r0, o0 = edge_setup(x1, y1, x2, y2, cx, cy, fill_rule)
+    a1, b1, r1, o1 = edge_setup(x2, y2, x0, y0, cx, cy, fill_rule)
+    a2, b2, r2, o2 = edge_setup(x0, y0, x1, y1, cx, cy, fill_rule)
+    fa = np.float64(area)
+    s0, s1, s2 = z0 / fa, z1 / fa, z2 / fa
+    row_start = np.uint64(row0 * r_map)
+    for _ in range(row0, row1 + 1):
+        v0, v1, v2 = r0, r1, r2
+        for col in range(col0, col1 + 1):
+            if ((v0 - o0) | (v1 - o1) | (v2 - o2)) >= 0:  # inside all three edges
+                z = depth_at(v0, v1, v2, s0, s1, s2)
+                k = row_start + np.uint64(col)
+                if z < flat[k]:
+                    flat[k] = z
+            v0 += a0
+            v1 += a1
+            v2 += a2
         row_start += np.uint64(r_map)
         r0 += b0
         r1 += b1
@@ -421,11 +468,15 @@ def draw_box(flat, r_map, lanes, ints, floats, i, windows):
 
 
 @ngjit
-def draw_box_lists(flat, r_map, lanes, ints, floats, lists, counts):
-    """Every triangle of kinds KIND_WIDE (windows) and KIND_INT64 of a chunk (:func:`draw_box`)."""
-    for kind in range(KIND_WIDE, KIND_INT64 + 1):
-        for q in range(counts[kind]):
-            draw_box(flat, r_map, lanes, ints, floats, np.uint64(lists[kind * SETUP_CHUNK + q]), kind == KIND_WIDE)
+def draw_box_lists(flat, r_map, lanes, ints, floats, lists, counts, corners, start, matrix, limit, fill_rule,
+                   last_row):
+    """Every triangle of kinds KIND_WIDE (:func:`draw_wide_box`) and KIND_INT64
+    (:func:`draw_int64_triangle`, triangle start + i of corners) of a chunk."""
+    for q in range(counts[KIND_WIDE]):
+        draw_wide_box(flat, r_map, lanes, ints, floats, np.uint64(lists[KIND_WIDE * SETUP_CHUNK + q]))
+    for q in range(counts[KIND_INT64]):
+        draw_int64_triangle(flat, r_map, last_row, corners, start + lists[KIND_INT64 * SETUP_CHUNK + q], matrix,
+                            limit, fill_rule)
 
 
 @ngjit
@@ -469,7 +520,8 @@ def draw_depth_map(corners, matrix, limit, exact_limit, fill_rule, depth, ints, 
             check += counts[KIND_SKIP]
             continue
         draw_window_lists(flat, r_map, lanes, ints, floats, lists, counts)
-        draw_box_lists(flat, r_map, lanes, ints, floats, lists, counts)
+        draw_box_lists(flat, r_map, lanes, ints, floats, lists, counts, corners, start, matrix, limit, fill_rule,
+                       depth.shape[0] - 1)
     return check
 
 

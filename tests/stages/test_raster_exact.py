@@ -418,13 +418,19 @@ KIND_CASES = [
     ([[20.0, 30.0, 0.5], [25.0, 35.0, 0.5], [30.0, 40.0, 0.5]], K.KIND_SKIP),  # zero area
     ([[1.0, 1.0, 0.5], [3.0, 1.0, 0.5], [2.0, 65 * 64.0, 0.5]], K.KIND_SKIP),  # beyond the 64 R guard
 ]
+KIND_WHY = ["one row", "two rows", "three rows", "four rows", "tall", "two windows", "span-bounded", "border",
+            "no texel centre", "zero area", "beyond the guard"]
 
 
 def test_set_up_gives_every_triangle_its_kind():
     vertices = np.concatenate([np.asarray(v, np.float64) for v, _ in KIND_CASES])
     assert set_up_kinds(vertices, 64) == [kind for _, kind in KIND_CASES]
-    drawn = [k != K.KIND_SKIP for _, k in KIND_CASES]
-    assert set_up_kinds(vertices, 64, exact_limit=-1.0) == [K.KIND_INT64 if d else K.KIND_SKIP for d in drawn]
+    # through the int64 path every triangle with texel centres in its box inside the guard is
+    # listed, the zero-area one too: that path tests the area itself, in int64 (float64 is not
+    # exact there), and draws nothing for it (test_every_kind_of_triangle_matches_the_reference)
+    assert len(KIND_WHY) == len(KIND_CASES)
+    listed = [k != K.KIND_SKIP or "zero area" in why for (_, k), why in zip(KIND_CASES, KIND_WHY)]
+    assert set_up_kinds(vertices, 64, exact_limit=-1.0) == [K.KIND_INT64 if d else K.KIND_SKIP for d in listed]
 
 
 @pytest.mark.parametrize("fill_rule", [ref.TOP_LEFT, ref.BOTTOM_RIGHT])
