@@ -125,8 +125,13 @@ class Scene:
 
     @property
     def bounds(self):
-        """(2, 3) float64: the minimum and maximum corner of the axis-aligned bounding box."""
-        return np.stack([self.vertices.min(axis=0), self.vertices.max(axis=0)]).astype(np.float64)
+        """(2, 3) float64: the minimum and maximum corner of the axis-aligned bounding box (a new
+        array each time; computed once per scene, whose vertices are a read-only copy)."""
+        known = self.__dict__.get("_bounds")
+        if known is None:
+            known = np.stack([self.vertices.min(axis=0), self.vertices.max(axis=0)]).astype(np.float64)
+            object.__setattr__(self, "_bounds", known)  # frozen dataclass: not a field
+        return known.copy()
 
     @property
     def triangle_count(self):

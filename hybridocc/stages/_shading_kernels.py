@@ -42,6 +42,22 @@ def flip_towards(n, p, ex, ey, ez, out):
 
 
 @ngjit
+def finish_global(albedo, acc_rgb, acc_weight, acc_visible, image, visibility):
+    """The global pass's outputs from its sums (:func:`accumulate_lights`): image (H, W, 3)
+    float32 = ``(albedo acc_rgb) / pi`` in float64 (albedo (H, W, 3) float32 or float64, widened
+    per element); visibility (H, W) float32 = ``acc_visible / acc_weight`` in float64, or 1 where
+    ``acc_weight > 0`` fails (no light reaches the pixel).  One pass instead of six array
+    operations (each a full-image temporary)."""
+    height, width = acc_weight.shape
+    for row in range(height):
+        for col in range(width):
+            for k in range(3):
+                image[row, col, k] = np.float32(np.float64(albedo[row, col, k]) * acc_rgb[row, col, k] / np.pi)
+            weight = acc_weight[row, col]
+            visibility[row, col] = np.float32(acc_visible[row, col] / weight) if weight > 0 else np.float32(1.0)
+
+
+@ngjit
 def fill_noise_texture(seed, out):
     """out (S, S, 2) float32: points uniform in the unit disk, by rejection from the hash.
 

@@ -130,6 +130,9 @@ def shade_global(scene, gbuffer, camera, lights, *, shadow_resolution=512, shado
     covered = np.ascontiguousarray(gbuffer.covered)
     normal = face_camera(gbuffer.normal, position, camera.eye)
     h, w = camera.shape
+    albedo = float_array(gbuffer.albedo)
+    if albedo.shape != (h, w, 3):
+        raise ParameterError(f"G-buffer albedo {albedo.shape} does not match the camera's {(h, w)} x 3")
     acc_rgb = np.zeros((h, w, 3))
     acc_weight = np.zeros((h, w))
     acc_visible = np.zeros((h, w))
@@ -147,9 +150,7 @@ def shade_global(scene, gbuffer, camera, lights, *, shadow_resolution=512, shado
         timings["shadow_lookup"] += clock - now
         if progress is not None:
             progress(len(maps))
-    albedo = np.asarray(gbuffer.albedo, np.float64)
-    image = (albedo * acc_rgb / np.pi).astype(np.float32)
-    lit = acc_weight > 0
-    visibility = np.ones((h, w), np.float64)
-    np.divide(acc_visible, acc_weight, out=visibility, where=lit)
-    return GlobalPass(image, visibility.astype(np.float32), position, timings)
+    image = np.empty((h, w, 3), np.float32)
+    visibility = np.empty((h, w), np.float32)
+    K.finish_global(albedo, acc_rgb, acc_weight, acc_visible, image, visibility)
+    return GlobalPass(image, visibility, position, timings)

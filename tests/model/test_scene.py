@@ -108,8 +108,8 @@ def test_the_shipped_gltf_scene_graph_loads_with_its_materials():
 
 def test_a_scene_keeps_its_own_copy_so_its_digest_and_shadow_corners_stay_true():
     """A Scene built from the caller's contiguous float32 buffer must not see later writes to
-    that buffer: its digest (kept after the first call) and the maps drawn from it (corners
-    kept per scene) stay those of the values it was given."""
+    that buffer: its digest and bounding box (kept after the first call) and the maps drawn from
+    it (corners kept per scene) stay those of the values it was given."""
     from hybridocc.model.scene import Scene
     from hybridocc.model.lights import sample_probe
     from hybridocc.model.probe import uniform_probe
@@ -120,9 +120,12 @@ def test_a_scene_keeps_its_own_copy_so_its_digest_and_shadow_corners_stay_true()
     ids = base.faces.copy()
     scene = Scene(buf, ids, base.normals, base.albedo)
     frames = fit_light_frames(sample_probe(uniform_probe(), 3).directions, scene.bounds, 16)
-    digest, maps = scene.digest(), render_shadow_maps(scene, frames)
+    digest, maps, bounds = scene.digest(), render_shadow_maps(scene, frames), scene.bounds
     buf *= 0.5
     ids[:] = ids[:, ::-1]
+    scene.bounds[:] = 0  # the kept box is handed out as a copy: this changes nothing
+    np.testing.assert_array_equal(scene.bounds, bounds)
+    np.testing.assert_array_equal(bounds, [base.vertices.min(axis=0), base.vertices.max(axis=0)])
     assert scene.digest() == digest == Scene(base.vertices, base.faces, base.normals, base.albedo).digest()
     np.testing.assert_array_equal(render_shadow_maps(scene, frames).view(np.uint32), maps.view(np.uint32))
     assert not np.shares_memory(scene.vertices, buf) and not scene.vertices.flags.writeable

@@ -220,3 +220,20 @@ def test_shadow_maps_are_streamed_within_the_memory_budget():
     frames = fit_light_frames(sample_probe(uniform_probe(1.0, width=16), 10).directions, scene.bounds, 8)
     sizes = [len(maps) for _, maps in iter_shadow_batches(scene, frames, 4)]
     assert sizes == [4, 4, 2]
+
+
+def test_an_albedo_of_another_shape_is_refused_before_any_light_is_drawn():
+    """shade_global checks the G-buffer's albedo against the camera up front (a ParameterError,
+    not an index error in the final kernel after every shadow map has been drawn)."""
+    from dataclasses import replace
+
+    from hybridocc.errors import ParameterError
+
+    scene = plane_scene(size=1.0)
+    cam = top_camera(height=4.0, size=16)
+    g = rasterize(scene, cam)
+    drawn = []
+    with pytest.raises(ParameterError, match="albedo"):
+        shade_global(scene, replace(g, albedo=g.albedo[:, :-1]), cam, Lights.single((0, 1, 0)),
+                     progress=drawn.append)
+    assert drawn == []
