@@ -479,15 +479,18 @@ def draw_box_lists(flat, r_map, lanes, ints, floats, lists, counts, corners, sta
                             limit, fill_rule)
 
 
-@ngjit
+@ngjit_distinct
 def list_kinds(ints, n, lists, counts):
     """Triangles 0 .. n-1 of a chunk listed by kind: lists (N_KINDS x SETUP_CHUNK) int32, the
-    first counts[k] entries of row k (a counting sort without branches)."""
+    first counts[k] entries of row k (a counting sort without branches).  Distinct arrays: the
+    count is loaded once and stored once per triangle (without ``noalias`` LLVM reloads it after
+    the list store, a second store-to-load wait per triangle: twice the time)."""
     counts[:] = 0
     for i in range(n):
         kind = ints[REC_KIND * SETUP_CHUNK + i]
-        lists[kind * SETUP_CHUNK + counts[kind]] = i
-        counts[kind] += 1
+        c = counts[kind]
+        lists[kind * SETUP_CHUNK + c] = i
+        counts[kind] = c + 1
 
 
 #: how far :func:`draw_depth_map` goes (the benchmark's phase profile stops it early)
