@@ -30,6 +30,9 @@ TARGET_COLD_S = 30.0
 TARGET_CLI_RENDER_S = 1.5  # issue 12: a second process renders the default scene to disk
 TARGET_HELP_S = 0.5
 CLI = "import sys; from hybridocc.cli import main; sys.exit(main(sys.argv[1:]))"
+#: ``python -P``: the child's cwd (the shared temporary folder) is not put on sys.path, so a
+#: stray ``glob.py`` or ``json.py`` lying there cannot shadow a standard module and run instead
+SAFE_PATH = "-P"
 CHILD = """
 import json, time
 start = time.perf_counter()
@@ -46,7 +49,7 @@ def run(cache, pythonpath=None):
         env["PYTHONPATH"] = str(pythonpath) + os.pathsep + env.get("PYTHONPATH", "")
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     start = time.perf_counter()
-    out = subprocess.run([sys.executable, "-c", CHILD], check=True, capture_output=True, text=True, env=env,
+    out = subprocess.run([sys.executable, SAFE_PATH, "-c", CHILD], check=True, capture_output=True, text=True, env=env,
                          cwd=tempfile.gettempdir())
     wall = time.perf_counter() - start
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
@@ -60,7 +63,7 @@ def run_cli(cache, argv, pythonpath=None):
     if pythonpath:
         env["PYTHONPATH"] = str(pythonpath) + os.pathsep + env.get("PYTHONPATH", "")
     start = time.perf_counter()
-    subprocess.run([sys.executable, "-c", CLI, *argv], check=True, capture_output=True, env=env,
+    subprocess.run([sys.executable, SAFE_PATH, "-c", CLI, *argv], check=True, capture_output=True, env=env,
                    cwd=tempfile.gettempdir())
     return time.perf_counter() - start
 

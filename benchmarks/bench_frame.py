@@ -69,10 +69,12 @@ def extract(revision, into):
 
 
 def measure(config, repeats, pythonpath):
+    """One configuration in a child process (``-P``: nothing beside the script or in the working
+    folder shadows a module)."""
     env = dict(os.environ)
     if pythonpath:
         env["PYTHONPATH"] = str(pythonpath) + os.pathsep + env.get("PYTHONPATH", "")
-    out = subprocess.run([sys.executable, __file__, "--one", json.dumps(config), "--repeats", str(repeats)],
+    out = subprocess.run([sys.executable, "-P", __file__, "--one", json.dumps(config), "--repeats", str(repeats)],
                          check=True, capture_output=True, text=True, env=env, cwd=tempfile.gettempdir())
     return json.loads(out.stdout.strip().splitlines()[-1])
 
