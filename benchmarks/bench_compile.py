@@ -29,7 +29,9 @@ RESULTS = Path(__file__).resolve().parent / "results"
 TARGET_COLD_S = 30.0
 TARGET_CLI_RENDER_S = 1.5  # issue 12: a second process renders the default scene to disk
 TARGET_HELP_S = 0.5
-CLI = "import sys; from hybridocc.cli import main; sys.exit(main(sys.argv[1:]))"
+#: the ``hybridocc`` script's entry: ``console`` where the tree has it, else (older revisions) ``main``
+CLI = ("import sys; from hybridocc import cli; "
+       "sys.exit(getattr(cli, 'console', cli.main)(sys.argv[1:]))")
 #: ``python -P``: the child's cwd (the shared temporary folder) is not put on sys.path, so a
 #: stray ``glob.py`` or ``json.py`` lying there cannot shadow a standard module and run instead
 SAFE_PATH = "-P"

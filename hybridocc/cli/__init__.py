@@ -14,6 +14,7 @@ options live in :mod:`._options`, the progress bars in :mod:`._progress`.  Bad i
 one line, ``hybridocc: error: ...``, and exits with status 2; nothing is written.
 """
 import argparse
+import gc
 import importlib
 import sys
 import warnings
@@ -23,7 +24,7 @@ from ..errors import HybridoccError, HybridoccWarning
 
 from ._commands import COMMANDS
 
-__all__ = ["COMMANDS", "build_parser", "main"]
+__all__ = ["COMMANDS", "build_parser", "console", "main"]
 
 
 def _command_module(name):
@@ -56,10 +57,21 @@ def _one_line_warning(message, category, filename, lineno, file=None, line=None)
 _show_warning = warnings.showwarning
 
 
-def main(argv=None):
+def parse_args(argv=None):
+    """The parsed ``argv`` (default ``sys.argv[1:]``); imports the subcommand's modules."""
     argv = sys.argv[1:] if argv is None else list(argv)
     command = next((a for a in argv if not a.startswith("-")), "")  # the subcommand is the first positional
-    args = build_parser(command if command in COMMANDS else "").parse_args(argv)
+    return build_parser(command if command in COMMANDS else "").parse_args(argv)
+
+
+def main(argv=None):
+    """Run the command line ``argv`` (default ``sys.argv[1:]``) in this process; returns the exit
+    status.  Usable from any program (the tests call it); :func:`console` is the process entry."""
+    return run_args(parse_args(argv))
+
+
+def run_args(args):
+    """Run parsed ``args``; returns the exit status, 2 with one line on stderr for bad input."""
     try:
         with warnings.catch_warnings():
             warnings.showwarning = _one_line_warning
@@ -72,5 +84,29 @@ def main(argv=None):
         return 130
 
 
+def console(argv=None):
+    """The process entry point: the ``hybridocc`` script and ``python -m hybridocc.cli``.
+
+    :func:`main` with the garbage collector set for a short process.  Start-up -- Python's,
+    NumPy's, Numba's and the subcommand's modules, then Numba's typing and lowering registries
+    on the first cached kernel -- allocates about 120,000 objects that live as long as the
+    process.  The collector walking them cost about 0.3 s of a default render and 0.5-1 s of
+    interpreter teardown (its collections while modules are cleared; docs/architecture.md).  So
+    the collector is off while the modules are imported, those objects are then frozen
+    (``gc.freeze``: never examined again) and the collector runs as usual for the command;
+    everything is frozen again before the interpreter tears down.  A render makes no cyclic
+    garbage, an animation or a sweep is collected as in any process.
+    """
+    gc.disable()
+    try:
+        args = parse_args(argv)
+        gc.freeze()
+        gc.enable()
+        return run_args(args)
+    finally:
+        gc.enable()  # --help and argument errors leave parse_args with SystemExit
+        gc.freeze()
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(console())

@@ -36,7 +36,7 @@ RUN_FILES = (EXR_NAME, PNG_NAME, MANIFEST_NAME, TRUTH_EXTRA_NAME, ORACLE_NAME, A
 FRAME_DIR_FORMAT = "frame_{:04d}"
 _FRAME_DIR = re.compile(r"frame_[0-9]{4,}")
 #: libraries whose versions can affect output bits
-LIBRARIES = ("numpy", "numba", "llvmlite", "trimesh", "OpenEXR", "scikit-image", "scipy", "imageio")
+LIBRARIES = ("numpy", "numba", "llvmlite", "trimesh", "OpenEXR", "scikit-image", "scipy", "pillow")
 
 
 def library_versions(extra=()):

@@ -5,11 +5,13 @@ IEEE-exact arithmetic (+, *, /) in float64 and the sRGB OETF is evaluated by com
 against exactly computed code thresholds, so the output does not depend on the platform's
 ``pow``/``log`` (docs/output_format.md).
 """
-import decimal
 import functools
+import io
 import math
+from fractions import Fraction
 
 import numpy as np
+from PIL import Image
 
 from ..colour import luminance
 from ..errors import ParameterError
@@ -46,25 +48,30 @@ def srgb_oetf(linear):
 def _srgb8_thresholds():
     """float64 t[j-1], j = 1..255: code >= j exactly when x >= t[j-1].
 
-    t_j is the smallest double not below the exact inverse OETF of (j - 1/2) / 255, computed
-    with 60-digit decimal arithmetic, so searching x among the t_j gives round-half-up of
-    255 * OETF(x) evaluated in exact arithmetic.
+    t_j is the smallest double not below the exact inverse OETF of s = (j - 1/2) / 255, so
+    searching x among the t_j gives round-half-up of 255 * OETF(x) evaluated in exact
+    arithmetic.  Decided in rationals: below the knee t >= s / 12.92; above it
+    t >= r^2.4 with r = (s + 0.055) / 1.055, which for t >= 0 is t^5 >= r^12.  A float
+    estimate is stepped to the smallest double that passes.
     """
     thresholds = np.empty(255, dtype=np.float64)
-    with decimal.localcontext() as ctx:
-        ctx.prec = 60
-        D = decimal.Decimal
-        knee = D("12.92") * D("0.0031308")
-        for j in range(1, 256):
-            s = D(2 * j - 1) / D(510)
-            if s <= knee:
-                exact = s / D("12.92")
-            else:
-                exact = ((s + D("0.055")) / D("1.055")) ** D("2.4")
+    knee = Fraction("12.92") * Fraction("0.0031308")
+    for j in range(1, 256):
+        s = Fraction(2 * j - 1, 510)
+        if s <= knee:
+            exact = s / Fraction("12.92")
+            passes = lambda t: Fraction(t) >= exact  # noqa: E731
             t = float(exact)
-            if D(t) < exact:
-                t = math.nextafter(t, math.inf)
-            thresholds[j - 1] = t
+        else:
+            r = (s + Fraction("0.055")) / Fraction("1.055")
+            r12 = r ** 12
+            passes = lambda t: Fraction(t) ** 5 >= r12  # noqa: E731
+            t = float(r) ** 2.4
+        while not passes(t):
+            t = math.nextafter(t, math.inf)
+        while passes(math.nextafter(t, 0.0)):
+            t = math.nextafter(t, 0.0)
+        thresholds[j - 1] = t
     return thresholds
 
 
@@ -228,7 +235,7 @@ def preview_description(exposure=DEFAULT_EXPOSURE_EV):
 
 
 def write_png(path, image):
-    """Write an 8-bit gray or RGB image as PNG (via imageio), atomically.
+    """Write an 8-bit gray or RGB image as PNG (through Pillow), atomically.
 
     Parameters
     ----------
@@ -242,7 +249,6 @@ def write_png(path, image):
             f"{getattr(image, 'dtype', type(image).__name__)} {getattr(image, 'shape', '')}")
     if image.shape[0] < 1 or image.shape[1] < 1:
         raise ParameterError(f"write_png: empty image, shape {image.shape}")
-    import imageio.v3 as iio
-
-    data = iio.imwrite("<bytes>", np.ascontiguousarray(image), extension=".png")
-    write_bytes_atomic(path, data)
+    data = io.BytesIO()  # Pillow with its defaults: the bytes imageio's Pillow plugin writes
+    Image.fromarray(np.ascontiguousarray(image)).save(data, format="PNG")
+    write_bytes_atomic(path, data.getvalue())

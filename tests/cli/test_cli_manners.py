@@ -65,3 +65,41 @@ def test_reprs_are_short_and_hold_no_arrays():
         assert len(text) < 300 and "array(" not in text, text
     assert repr(result).startswith("RenderResult(16x12, buffers=['final'")
     assert repr(result.scene).startswith("Scene(name='plane', vertices=81, triangles=128")
+
+
+def test_a_render_leaves_no_cyclic_garbage_after_its_first_frame():
+    """What lets the console entry run the command line's process without collecting its start-up
+    objects: a second render of a scene finds nothing for the collector."""
+    import gc
+    small = dict(width=32, height=24, lights=4, shadow_resolution=32, ssao_samples=4)
+    ho.render("sphere", **small)
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        gc.collect()
+        ho.render("sphere", **small)
+        assert gc.collect() == 0
+    finally:
+        if enabled:
+            gc.enable()
+
+
+def test_console_is_the_script_and_freezes_its_start_up(tmp_path):
+    """``hybridocc`` and ``python -m hybridocc.cli`` run console(): the collector is on during the
+    command and the modules imported before it are frozen; ``--help`` exits 0 with the collector on."""
+    code = ("import gc, sys\n"
+            "import hybridocc.cli as cli\n"
+            "import hybridocc.cli.render as r\n"
+            "seen = {}\n"
+            "run = r.run\n"
+            "def spy(args):\n"
+            "    seen.update(enabled=gc.isenabled(), frozen=gc.get_freeze_count())\n"
+            "    return run(args)\n"
+            "r.run = spy\n"
+            f"code = cli.console(['render', 'sphere', *{SMALL!r}, '--quiet', '--out', {str(tmp_path / 'r')!r}])\n"
+            "print(code, seen['enabled'], seen['frozen'] > 10000, gc.isenabled())\n")
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert run.stdout.split() == ["0", "True", "True", "True"], run.stderr
+    assert (tmp_path / "r" / "manifest.json").exists()
+    script = subprocess.run([sys.executable, "-m", "hybridocc.cli", "--help"], capture_output=True, text=True)
+    assert script.returncode == 0 and script.stdout.startswith("usage: hybridocc")

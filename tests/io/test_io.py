@@ -2,6 +2,7 @@
 import hashlib
 import json
 import os
+import math
 
 import numpy as np
 import OpenEXR
@@ -243,11 +244,27 @@ def test_srgb_oetf_and_encoding_reference_points():
     assert abs(above - below) < 1e-7                  # the two pieces meet at the knee
 
 
+def _thresholds_in_decimal():
+    """The code thresholds by another route: 60-digit decimal arithmetic (``**`` through exp and
+    ln), each result rounded up to the next double."""
+    import decimal
+    D, out = decimal.Decimal, []
+    with decimal.localcontext() as ctx:
+        ctx.prec = 60
+        for j in range(1, 256):
+            s = D(2 * j - 1) / D(510)
+            exact = s / D("12.92") if s <= D("12.92") * D("0.0031308") else ((s + D("0.055")) / D("1.055")) ** D("2.4")
+            t = float(exact)
+            out.append(math.nextafter(t, math.inf) if D(t) < exact else t)
+    return out
+
+
 def test_encode_srgb8_is_round_half_up_of_oetf():
     x = np.random.default_rng(3).random(100_000) ** 3
     want = np.floor(255.0 * io.srgb_oetf(x) + 0.5).astype(np.uint8)
     assert np.array_equal(io.encode_srgb8(x), want)
     thresholds = image._srgb8_thresholds()
+    assert thresholds.tolist() == _thresholds_in_decimal()
     # just below a threshold gives code j - 1, at the threshold code j
     assert np.array_equal(io.encode_srgb8(thresholds), np.arange(1, 256))
     assert np.array_equal(io.encode_srgb8(np.nextafter(thresholds, 0.0)), np.arange(0, 255))
