@@ -3,7 +3,8 @@ default frame (128 lights, 512^2 maps, 640 x 480) with an empty Numba cache, the
 the cache the first one wrote; then, with that cache, the command line as a user runs it:
 ``hybridocc render --out DIR`` (the default scene rendered to disk: EXR, PNG, manifest) and
 ``hybridocc --help``, each the fastest of ``--warm-runs`` processes after one that fills the
-cache for the CLI's own writers.
+cache for the CLI's own writers.  With a baseline, the warm processes of the two packages
+alternate.
 
 ``NUMBA_CACHE_DIR`` points both processes at a temporary folder, so the working tree's own
 cache is neither used nor disturbed.  Each process reports its import time and its render
@@ -16,6 +17,7 @@ first, for comparison.  Writes
     python benchmarks/bench_compile.py [--warm-runs 3] [--baseline 1f02ffb]
 """
 import argparse
+import contextlib
 import json
 import os
 import resource
@@ -70,22 +72,32 @@ def run_cli(cache, argv, pythonpath=None):
     return time.perf_counter() - start
 
 
-def cold_and_warm(warm_runs, pythonpath=None, cold_runs=1):
-    """The fastest of ``cold_runs`` cold processes (each with an empty cache; 'cold_walls' keeps
-    them all: on a shared machine compile times vary by a fifth), then the warm ones."""
+def run_cold(cache, pythonpath=None, cold_runs=1):
+    """The fastest of ``cold_runs`` cold processes, each with an empty cache ('cold_walls' keeps
+    them all: on a shared machine compile times vary by a fifth); the last one fills ``cache``."""
     colds = []
     for _ in range(cold_runs - 1):
-        with tempfile.TemporaryDirectory() as cache:
-            colds.append(run(cache, pythonpath))
-    with tempfile.TemporaryDirectory() as cache, tempfile.TemporaryDirectory() as out:
-        colds.append(run(cache, pythonpath))  # the last one's cache serves the warm processes
-        cold = dict(min(colds, key=lambda r: r["wall_s"]), cold_walls=[r["wall_s"] for r in colds])
-        warm = min((run(cache, pythonpath) for _ in range(warm_runs)), key=lambda r: r["wall_s"])
-        renders = [run_cli(cache, ["render", "--out", os.path.join(out, f"r{i}")], pythonpath)
-                   for i in range(warm_runs + 1)]
-        warm["cli_render_s"] = min(renders[1:])  # the first one compiles the writers' kernels
-        warm["cli_help_s"] = min(run_cli(cache, ["--help"], pythonpath) for _ in range(warm_runs))
-    return cold, warm
+        with tempfile.TemporaryDirectory() as empty:
+            colds.append(run(empty, pythonpath))
+    colds.append(run(cache, pythonpath))
+    return dict(min(colds, key=lambda r: r["wall_s"]), cold_walls=[r["wall_s"] for r in colds])
+
+
+def warm_sample(cache, out, pythonpath=None):
+    """One round of the warm processes on a filled ``cache``: a library render, the command
+    line's render to disk (into a new folder under ``out``), ``--help``."""
+    sample = run(cache, pythonpath)
+    sample["cli_render_s"] = run_cli(cache, ["render", "--out", tempfile.mkdtemp(dir=out)], pythonpath)
+    sample["cli_help_s"] = run_cli(cache, ["--help"], pythonpath)
+    return sample
+
+
+def fastest(samples):
+    """Per figure, the fastest sample (the library render's row from its fastest process)."""
+    best = dict(min(samples, key=lambda r: r["wall_s"]))
+    best["cli_render_s"] = min(r["cli_render_s"] for r in samples)
+    best["cli_help_s"] = min(r["cli_help_s"] for r in samples)
+    return best
 
 
 def main():
@@ -95,13 +107,23 @@ def main():
     parser.add_argument("--baseline", help="also measure the package at this git revision (first)")
     args = parser.parse_args()
     load_before = os.getloadavg()[0]
-    rows = []
-    if args.baseline:
-        from bench_frame import extract
+    with contextlib.ExitStack() as stack:
+        folder = lambda: stack.enter_context(tempfile.TemporaryDirectory())  # noqa: E731
+        packages = []  # (name, PYTHONPATH or None, its cache)
+        if args.baseline:
+            from bench_frame import extract
 
-        with tempfile.TemporaryDirectory() as tmp:
-            rows.append((f"revision {args.baseline}", *cold_and_warm(args.warm_runs, extract(args.baseline, Path(tmp)), args.cold_runs)))
-    rows.append(("this tree", *cold_and_warm(args.warm_runs, cold_runs=args.cold_runs)))
+            packages.append((f"revision {args.baseline}", extract(args.baseline, Path(folder())), folder()))
+        packages.append(("this tree", None, folder()))
+        colds = [run_cold(cache, path, args.cold_runs) for _, path, cache in packages]
+        out = folder()
+        for _, path, cache in packages:  # the first CLI render also compiles the writers' kernels
+            run_cli(cache, ["render", "--out", tempfile.mkdtemp(dir=out)], path)
+        samples = [[] for _ in packages]
+        for _ in range(args.warm_runs):  # the packages alternate, so that a busy minute hits both
+            for (_, path, cache), taken in zip(packages, samples):
+                taken.append(warm_sample(cache, out, path))
+        rows = [(name, c, fastest(taken)) for (name, _, _), c, taken in zip(packages, colds, samples)]
     load_after = os.getloadavg()[0]
     lines = [
         "# Cold compile and warm second process (default scene, 128 lights, 512^2, 640 x 480)",

@@ -83,7 +83,7 @@ class Scene:
             raise SceneError(f"scene {self.name!r}: normals and albedo must be finite")
         if (a < 0).any() or (a > 1).any():
             raise SceneError(f"scene {self.name!r}: albedo must lie in [0, 1]")
-        if not (triangle_areas(v, f) > 0).any():
+        if not _any_triangle_has_area(v, f):
             raise SceneError(f"scene {self.name!r}: all {len(f)} triangles are degenerate (zero area)")
         zero = ((n[:, 0] * n[:, 0] + n[:, 1] * n[:, 1]) + n[:, 2] * n[:, 2]) < 1e-12
         if zero.any():
@@ -196,6 +196,18 @@ def triangle_areas(vertices, faces):
     v = np.asarray(vertices, np.float64)
     tri = v[np.asarray(faces)]
     return 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+
+
+def _any_triangle_has_area(vertices, faces):
+    """Whether some triangle's :func:`triangle_areas` is positive, looked for in runs of 256,
+    1024, 4096, ... faces: a scene's first faces nearly always answer (the areas of all 103k
+    faces of the default scene took 55 ms of every load)."""
+    v, start, run = np.asarray(vertices, np.float64), 0, 256
+    while start < len(faces):
+        if (triangle_areas(v, faces[start:start + run]) > 0).any():
+            return True
+        start, run = start + run, 4 * run
+    return False
 
 
 def vertex_normals(vertices, faces):

@@ -7,7 +7,7 @@ from hybridocc.model.camera import frame_bounds
 from hybridocc.errors import InputFileError, SceneError
 from hybridocc.stages.raster import rasterize
 from hybridocc.scenes import default_scene, get_scene, sphere_scene
-from hybridocc.model.scene import load_scene
+from hybridocc.model.scene import Scene, load_scene
 from hybridocc.colour import srgb_to_linear
 
 
@@ -87,6 +87,24 @@ def test_missing_unreadable_and_empty_files_are_refused(tmp_path):
     flat.write_text("v 0 0 0\nv 1 0 0\nv 2 0 0\nf 1 2 3\n")
     with pytest.raises(SceneError, match="degenerate"):
         load_scene(flat)
+
+
+@pytest.mark.parametrize("good", [None, 0, 255, 256, 1279, 1280, 5460, 9999])
+def test_a_scene_needs_one_triangle_with_area_wherever_it_is(good):
+    """10,000 faces on a line (zero area) and at most one real triangle, at the start, at the
+    edges of the runs the check looks in, or last."""
+    x = np.arange(10_002, dtype=np.float32)
+    vertices = np.stack([x, np.zeros_like(x), np.zeros_like(x)], axis=1)
+    vertices = np.concatenate([vertices, [[0.0, 1.0, 0.0]]]).astype(np.float32)
+    faces = np.stack([np.arange(10_000), np.arange(1, 10_001), np.arange(2, 10_002)], axis=1).astype(np.int32)
+    if good is not None:
+        faces[good, 2] = len(vertices) - 1  # the apex above the line
+    normals, albedo = np.tile([0.0, 0.0, 1.0], (len(vertices), 1)), np.full((len(vertices), 3), 0.5)
+    if good is None:
+        with pytest.raises(SceneError, match="all 10000 triangles are degenerate"):
+            Scene(vertices, faces, normals, albedo)
+    else:
+        assert Scene(vertices, faces, normals, albedo).triangle_count == 10_000
 
 
 def test_builtin_names_resolve():
