@@ -29,7 +29,7 @@ def add_parser(subparsers):
 
 
 def run(args):
-    """Run ``hybridocc export``; returns 0.  Bad input raises HybridoccError (status 2 in ``main``)."""
+    """Run ``hybridocc export``; returns 0.  Bad input raises HybridoccError (status 2 in ``run_args``)."""
     settings, camera, exposure = settings_from_args(args), camera_from_args(args), exposure_from_args(args)
     compile_note(args.quiet)
     check_output_dir(args.out)  # before the render, not after it

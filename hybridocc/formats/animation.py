@@ -57,7 +57,7 @@ def write_animation(results, out_dir, *, preview="gif", fps=None, exposure=None)
     out_dir : str or os.PathLike
         Created if missing.
     preview : {"gif", "none"}, keyword-only
-        ``gif``: an endlessly looping GIF (Pillow via imageio) of the tone-mapped finals, all
+        ``gif``: an endlessly looping GIF (Pillow) of the tone-mapped finals, all
         with ONE exposure so frames compare; GIF delays are whole centiseconds.
     fps : float, keyword-only; default: the results' ``inputs["animation"]["fps"]``, else 24
     exposure : float, keyword-only; the preview's exposure, default the first frame's

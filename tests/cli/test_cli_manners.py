@@ -103,3 +103,7 @@ def test_console_is_the_script_and_freezes_its_start_up(tmp_path):
     assert (tmp_path / "r" / "manifest.json").exists()
     script = subprocess.run([sys.executable, "-m", "hybridocc.cli", "--help"], capture_output=True, text=True)
     assert script.returncode == 0 and script.stdout.startswith("usage: hybridocc")
+    code = ("import gc, hybridocc.cli as cli\n"
+            "try:\n    cli.console(['--help'])\nexcept SystemExit as exc:\n    print(exc.code, gc.isenabled())\n")
+    helped = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert helped.stdout.split()[-2:] == ["0", "True"], helped.stderr

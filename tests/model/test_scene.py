@@ -89,7 +89,7 @@ def test_missing_unreadable_and_empty_files_are_refused(tmp_path):
         load_scene(flat)
 
 
-@pytest.mark.parametrize("good", [None, 0, 255, 256, 1279, 1280, 5460, 9999])
+@pytest.mark.parametrize("good", [None, 0, 255, 256, 1279, 1280, 5375, 5376, 9999])
 def test_a_scene_needs_one_triangle_with_area_wherever_it_is(good):
     """10,000 faces on a line (zero area) and at most one real triangle, at the start, at the
     edges of the runs the check looks in, or last."""

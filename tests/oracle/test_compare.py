@@ -275,7 +275,7 @@ def test_previews_of_every_layer(sphere, layer):
 
 
 def cli(argv):
-    """``hybridocc compare ARGV`` through the real entry point, hybridocc.cli.main."""
+    """``hybridocc compare ARGV`` through the command line's in-process entry, hybridocc.cli.main."""
     from hybridocc.cli import main
 
     return main(["compare", *argv])
