@@ -436,8 +436,8 @@ def draw_int64_triangle(flat, r_map, last_row, corners, t, matrix, limit, fill_r
     x0, y0, z0 = transform_corner(corners, t, 0, matrix, limit)
     x1, y1, z1 = transform_corner(corners, t, 1, matrix, limit)
     x2, y2, z2 = transform_corner(corners, t, 2, matrix, limit)
-    col0, col1 = pixel_span(min(x0, min(x1, x2)), max(x0, max(x1, x2)), 0, r_map - 1)
-    row0, row1 = pixel_span(min(y0, min(y1, y2)), max(y0, max(y1, y2)), 0, last_row)
+    col0, col1 = pixel_span(min(x0, min(x1, x2)), max(x0, max(x1, x2)), np.int64(0), r_map - 1)
+    row0, row1 = pixel_span(min(y0, min(y1, y2)), max(y0, max(y1, y2)), np.int64(0), last_row)
     area = (x1 - x0) * (y2 - y0) - (y1 - y0) * (x2 - x0)
     if area == 0:
         return
@@ -683,7 +683,7 @@ def clip_triangle(clip, c0, c1, c2, mask, poly, scratch):
             poly[k, c] = clip[corners[k], c]
         for c in range(3):
             poly[k, 4 + c] = 1.0 if c == k else 0.0
-    count = 3
+    count = np.int64(3)  # not the literal 3, which makes Numba compile clip_against for it too
     for p in range(N_PLANES):
         if mask & (1 << p):
             count = clip_against(poly, count, p, scratch)
@@ -826,8 +826,8 @@ def rasterize_gbuffer(vertices, faces, attributes, view_projection, fill_rule, t
             if not any_piece:
                 continue
             k = KIND_CLIPPED
-        col0, col1 = pixel_span(x_lo, x_hi, 0, width - 1)
-        row0, row1 = pixel_span(y_lo, y_hi, 0, height - 1)
+        col0, col1 = pixel_span(x_lo, x_hi, np.int64(0), width - 1)
+        row0, row1 = pixel_span(y_lo, y_hi, np.int64(0), height - 1)
         if col0 > col1 or row0 > row1:
             continue
         kind[t] = k

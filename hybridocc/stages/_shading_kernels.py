@@ -66,10 +66,10 @@ def fill_noise_texture(seed, out):
     """
     size = out.shape[0]
     for t in range(size * size):
-        attempt = 0
+        attempt = np.int64(0)  # int64, not literals: one compiled hash_unit (_jit.hash_unit)
         while True:
-            x = 2.0 * hash_unit(seed, t, attempt, 0) - 1.0
-            y = 2.0 * hash_unit(seed, t, attempt, 1) - 1.0
+            x = 2.0 * hash_unit(seed, t, attempt, np.int64(0)) - 1.0
+            y = 2.0 * hash_unit(seed, t, attempt, np.int64(1)) - 1.0
             attempt += 1
             if x * x + y * y < 1.0:
                 break
@@ -157,7 +157,7 @@ def accumulate_lights(position, normal, covered, directions, irradiance, weight,
         px, py, pz, nx, ny, nz = columns[0], columns[1], columns[2], columns[3], columns[4], columns[5]
         acc_r, acc_g, acc_b, acc_w, acc_v = columns[6], columns[7], columns[8], columns[9], columns[10]
         for row in range(w, height, workers):
-            n = 0
+            n = np.int64(0)  # not the literal 0, which makes Numba compile look_up_row for it too
             for col in range(width):
                 if covered[row, col]:
                     cols[n], noise_col[n] = col, col % size

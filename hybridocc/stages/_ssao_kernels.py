@@ -30,7 +30,7 @@ def draw_in_ball(seed, stream_index, dims, out):
     [-1, 1) by ``2 u - 1``.  Coordinates are multiples of 2**-23, so the squared norm is exact
     in float64 and the test ``0 < r2 < 1`` is exact.  Returns ``(r2, accepted attempt)``.
     """
-    attempt = 0
+    attempt = np.int64(0)  # int64, not a literal: one compiled hash_unit (_jit.hash_unit)
     while True:
         r2 = 0.0
         for axis in range(dims):
@@ -49,8 +49,8 @@ def generate_sample_kernel(seed, out):
     v = np.empty(4)
     for i in range(half):
         index = KERNEL_STREAM + i
-        r2, attempt = draw_in_ball(seed, index, 3, v)
-        u = hash_unit(seed, index, attempt, 3)  # 4th axis of the accepted attempt
+        r2, attempt = draw_in_ball(seed, index, np.int64(3), v)
+        u = hash_unit(seed, index, attempt, np.int64(3))  # 4th axis of the accepted attempt
         # radius 0.1 + 0.9 u^2: denser towards the centre (the paper's distance attenuation),
         # but never so near it that the depth bias decides the test
         scale = MIN_SAMPLE_RADIUS + (1.0 - MIN_SAMPLE_RADIUS) * (u * u)
@@ -70,7 +70,7 @@ def generate_dither_rotations(seed, out):
             if tile == 1:
                 q[0], q[1], q[2], q[3] = 1.0, 0.0, 0.0, 0.0  # no dithering: kernel as generated
             else:
-                n2, _ = draw_in_ball(seed, ROTATION_STREAM + r * tile + c, 4, q)
+                n2, _ = draw_in_ball(seed, ROTATION_STREAM + r * tile + c, np.int64(4), q)
                 norm = np.sqrt(n2)
                 for k in range(4):
                     q[k] = q[k] / norm
