@@ -23,7 +23,7 @@ from ._validate import (check_choice, check_path, check_image_size, check_int, c
                         check_seed)
 from ._version import __version__
 from .errors import HybridoccWarning, ParameterError, ResourceError
-from .io import buffer_digest, file_digest
+from .io import file_digest
 from .model.camera import Camera, frame_bounds
 from .model.background import probe_background
 from .model.camera_spec import CameraSpec
@@ -220,7 +220,7 @@ def resolve_probe(probe, layout="auto", rotation=0.0):
     if rotation:
         resolved = resolved.rotated(rotation)
     info.update(layout=resolved.layout, shape=list(resolved.radiance.shape),
-                radiance_sha256=buffer_digest(resolved.radiance), rotation_deg=resolved.rotation)
+                radiance_sha256=resolved.radiance_digest(), rotation_deg=resolved.rotation)
     return resolved, info
 
 

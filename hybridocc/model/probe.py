@@ -47,7 +47,7 @@ import numpy as np
 from .. import _setup_math as smath
 from .._validate import check_path, check_real
 from ..errors import InputFileError, ParameterError, ProbeError
-from ..io import read_exr_channels, write_exr_channels
+from ..io import buffer_digest, read_exr_channels, write_exr_channels
 from ..io.hdr import read_hdr_rgb, sniff_image_kind
 from . import _probe_kernels as _k
 
@@ -143,6 +143,15 @@ class Probe:
     def shape(self):
         """``(H, W)``."""
         return self.radiance.shape[:2]
+
+    def radiance_digest(self):
+        """:func:`~hybridocc.io.buffer_digest` of the radiance, computed once per probe and kept
+        (the probe holds a read-only copy; every render's manifest records it)."""
+        known = self.__dict__.get("_radiance_digest")
+        if known is None:
+            known = buffer_digest(self.radiance)
+            object.__setattr__(self, "_radiance_digest", known)  # frozen dataclass: not a field
+        return known
 
     def rotated(self, degrees):
         """This probe turned by a further ``degrees`` about +Y (the same radiance array)."""

@@ -1,4 +1,5 @@
 """Tests of hybridocc.probe: conventions, quadrature, built-in probes, validation, EXR files."""
+import hashlib
 import os
 
 import numpy as np
@@ -408,3 +409,12 @@ def test_exr_with_nan_names_the_file(tmp_path):
 def test_save_into_missing_folder(tmp_path):
     with pytest.raises(InputFileError, match="does not exist"):
         save_probe(tmp_path / "no" / "p.exr", uniform_probe())
+
+
+def test_radiance_digest_is_the_sha256_of_the_little_endian_texels_and_kept():
+    radiance = np.random.default_rng(5).random((4, 8, 3)).astype(np.float32)
+    probe = Probe(radiance)
+    want = hashlib.sha256(radiance.astype("<f4").tobytes()).hexdigest()
+    assert probe.radiance_digest() == want and probe.radiance_digest() is probe.radiance_digest()
+    assert probe.rotated(30.0).radiance_digest() == want  # the same texels, turned
+    assert Probe(radiance * 2).radiance_digest() != want
