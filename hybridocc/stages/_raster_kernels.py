@@ -967,12 +967,12 @@ def normalize_rows(v, out):
         unit_row(v, i, out, i)
 
 
-@ngjit
+@ngjit_parallel
 def split_attributes(attr, normal, albedo):
     """The G-buffer's interpolated attributes attr (N, 3 + A) float32 into normal (N, 3) float32,
     the first three over their length (:func:`unit_row`), and albedo (N, A) float32, the rest
-    as they are: one pass instead of two copies and a normalisation."""
-    for i in range(attr.shape[0]):
+    as they are: one pass instead of two copies and a normalisation; rows in parallel."""
+    for i in prange(attr.shape[0]):
         unit_row(attr, i, normal, i)
         for a in range(albedo.shape[1]):
             albedo[i, a] = attr[i, 3 + a]

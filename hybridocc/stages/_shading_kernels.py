@@ -30,26 +30,27 @@ def reconstruct_world(depth, near, far, p00, p11, view_to_world, out):
                 out[row, col, k] = np.float32(((m[k, 0] * x + m[k, 1] * y) + m[k, 2] * z) + m[k, 3])
 
 
-@ngjit
+@ngjit_parallel
 def flip_towards(n, p, ex, ey, ez, out):
     """out (N, 3) float32: n (N, 3), negated where ``(n . (e - p)) < 0`` (p (N, 3), e the eye),
-    in float64 (float32 inputs widened per element), the dot product summed left to right."""
-    for i in range(n.shape[0]):
+    in float64 (float32 inputs widened per element), the dot product summed left to right;
+    rows in parallel (each independent)."""
+    for i in prange(n.shape[0]):
         nx, ny, nz = np.float64(n[i, 0]), np.float64(n[i, 1]), np.float64(n[i, 2])
         facing = (nx * (ex - np.float64(p[i, 0])) + ny * (ey - np.float64(p[i, 1]))) + nz * (ez - np.float64(p[i, 2]))
         sign = -1.0 if facing < 0 else 1.0
         out[i, 0], out[i, 1], out[i, 2] = np.float32(sign * nx), np.float32(sign * ny), np.float32(sign * nz)
 
 
-@ngjit
+@ngjit_parallel
 def finish_global(albedo, acc_rgb, acc_weight, acc_visible, image, visibility):
     """The global pass's outputs from its sums (:func:`accumulate_lights`): image (H, W, 3)
     float32 = ``(albedo acc_rgb) / pi`` in float64 (albedo (H, W, 3) float32 or float64, widened
     per element); visibility (H, W) float32 = ``acc_visible / acc_weight`` in float64, or 1 where
     ``acc_weight > 0`` fails (no light reaches the pixel).  One pass instead of six array
-    operations (each a full-image temporary)."""
+    operations (each a full-image temporary); rows in parallel (each pixel independent)."""
     height, width = acc_weight.shape
-    for row in range(height):
+    for row in prange(height):
         for col in range(width):
             for k in range(3):
                 image[row, col, k] = np.float32(np.float64(albedo[row, col, k]) * acc_rgb[row, col, k] / np.pi)
