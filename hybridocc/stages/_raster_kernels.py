@@ -751,9 +751,10 @@ def rasterize_gbuffer(vertices, faces, attributes, view_projection, fill_rule, t
     written on covered pixels: bary (H, W, 2) float32 weights of the face's corners 1 and 2,
     front (H, W) bool, attr_out (H, W, C) float32 interpolated attributes.
 
-    Two parallel regions: the per-triangle set-up (canonical order, clipping, bounding box),
-    then the tiles, each drawing its triangles in index order and then resolving its pixels
-    (facing, barycentrics, attributes).  Every tile writes only its own pixels.
+    Three parallel regions: the per-vertex transform, the per-triangle set-up (canonical
+    order, clipping, bounding box), then the tiles, each drawing its triangles in index order
+    and then resolving its pixels (facing, barycentrics, attributes).  Every vertex, triangle
+    and tile writes only its own entries.
     """
     height, width = depth.shape
     nv, nf = vertices.shape[0], faces.shape[0]
@@ -767,7 +768,7 @@ def rasterize_gbuffer(vertices, faces, attributes, view_projection, fill_rule, t
     m = view_projection
     m00, m01, m02, m03, m10, m11, m12, m13 = m[0, 0], m[0, 1], m[0, 2], m[0, 3], m[1, 0], m[1, 1], m[1, 2], m[1, 3]
     m20, m21, m22, m23, m30, m31, m32, m33 = m[2, 0], m[2, 1], m[2, 2], m[2, 3], m[3, 0], m[3, 1], m[3, 2], m[3, 3]
-    for i in range(nv):  # serial: cheap, and one parallel region less
+    for i in prange(nv):  # each vertex independent
         x, y, z = np.float64(vertices[i, 0]), np.float64(vertices[i, 1]), np.float64(vertices[i, 2])
         cx = affine(m00, m01, m02, m03, x, y, z)
         cy = affine(m10, m11, m12, m13, x, y, z)
