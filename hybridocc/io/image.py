@@ -58,18 +58,16 @@ def _srgb8_thresholds():
     knee = Fraction("12.92") * Fraction("0.0031308")
     for j in range(1, 256):
         s = Fraction(2 * j - 1, 510)
-        if s <= knee:
-            exact = s / Fraction("12.92")
-            passes = lambda t: Fraction(t) >= exact  # noqa: E731
-            t = float(exact)
-        else:
+        if s <= knee:  # t >= s / 12.92
+            power, bound = 1, s / Fraction("12.92")
+            t = float(bound)
+        else:  # t^5 >= r^12
             r = (s + Fraction("0.055")) / Fraction("1.055")
-            r12 = r ** 12
-            passes = lambda t: Fraction(t) ** 5 >= r12  # noqa: E731
+            power, bound = 5, r ** 12
             t = float(r) ** 2.4
-        while not passes(t):
+        while Fraction(t) ** power < bound:
             t = math.nextafter(t, math.inf)
-        while passes(math.nextafter(t, 0.0)):
+        while Fraction(math.nextafter(t, 0.0)) ** power >= bound:
             t = math.nextafter(t, 0.0)
         thresholds[j - 1] = t
     return thresholds

@@ -949,15 +949,15 @@ def rasterize_gbuffer(vertices, faces, attributes, view_projection, fill_rule, t
 
 
 @nb.njit(inline="always", **JIT_OPTIONS)
-def unit_row(v, i, out, j):
-    """out[j] = v[i] (a row of 3) over its length ``sqrt((x^2 + y^2) + z^2)`` in float64,
-    rounded to float32; 0 where the length is 0."""
+def unit_row(v, out, i):
+    """out[i] = v[i] (its first 3 values) over their length ``sqrt((x^2 + y^2) + z^2)`` in
+    float64, rounded to float32; 0 where the length is 0."""
     x, y, z = np.float64(v[i, 0]), np.float64(v[i, 1]), np.float64(v[i, 2])
     length = np.sqrt((x * x + y * y) + z * z)
     ok = length > 0
-    out[j, 0] = np.float32(x / length) if ok else 0.0
-    out[j, 1] = np.float32(y / length) if ok else 0.0
-    out[j, 2] = np.float32(z / length) if ok else 0.0
+    out[i, 0] = np.float32(x / length) if ok else 0.0
+    out[i, 1] = np.float32(y / length) if ok else 0.0
+    out[i, 2] = np.float32(z / length) if ok else 0.0
 
 
 @ngjit
@@ -965,7 +965,7 @@ def normalize_rows(v, out):
     """out (N, 3) float32: each row of v (N, 3) float32 or float64 over its length
     (:func:`unit_row`)."""
     for i in range(v.shape[0]):
-        unit_row(v, i, out, i)
+        unit_row(v, out, i)
 
 
 @ngjit_parallel
@@ -974,6 +974,6 @@ def split_attributes(attr, normal, albedo):
     the first three over their length (:func:`unit_row`), and albedo (N, A) float32, the rest
     as they are: one pass instead of two copies and a normalisation; rows in parallel."""
     for i in prange(attr.shape[0]):
-        unit_row(attr, i, normal, i)
+        unit_row(attr, normal, i)
         for a in range(albedo.shape[1]):
             albedo[i, a] = attr[i, 3 + a]
