@@ -42,10 +42,6 @@ N_PLANES = 6  # near z >= 0, far z <= w, x >= -g w, x <= g w, y >= -g w, y <= g 
 POLY_COLUMNS = 7  # clipped-polygon corner: x, y, z, w (clip space), beta0, beta1, beta2
 POLY_CAPACITY = 48  # a convex triangle clipped by 6 planes has <= 9 corners; room for round-off
 
-#: bounding boxes at least this many columns wide are walked row by row over the columns that
-#: may pass (span_bound); narrower ones test every column of the box (in a shadow map, at most
-#: two 8-lane windows per row: cheaper than three span_bound calls, benchmarks/results/profile.md)
-SPAN_MIN_WIDTH = 16
 #: the default G-buffer tile side in pixels (benchmarks/bench_raster.py)
 DEFAULT_TILE_SIZE = 64
 
@@ -208,8 +204,11 @@ def triangle_corners(vertices, tri):
     return corners
 
 
-#: the shadow-map rows drawn as one vector of this many texels (:func:`draw_depth_map`)
-VECTOR_LANES = 8
+#: the shadow-map windows: a box at most this many texels wide is drawn row by row as one
+#: vector of texel centres (:func:`draw_window_rows`) of the narrowest width that holds it;
+#: wider boxes in windows of VECTOR_LANES per row (:func:`draw_wide_box`)
+WINDOW_WIDTHS = (4, 8, 16)
+VECTOR_LANES = WINDOW_WIDTHS[1]
 #: snapped |X|, |Y| up to this (2^24, i.e. 65536 texels) keep every snapped coordinate, box
 #: bound, area and edge function of a texel centre in a map (R <= 8192) an integer below 2^51,
 #: so float64 evaluates them exactly (the vector set-up and drawing); beyond it, int64
@@ -223,15 +222,23 @@ INT_RECORD = 6
 #: (first, row0), the steps per column and row and the ownership bias (exact integers)
 FREC_S, FREC_R, FREC_A, FREC_B, FREC_O = 0, 3, 6, 9, 12
 FLOAT_RECORD = 15
-#: triangle kinds: nothing to draw; 1 .. SHORT_ROWS: one window of VECTOR_LANES columns, that
-#: many rows; a taller box in one window; an exact box wider than one window; any box of a
-#: triangle beyond FLOAT_EXACT_SNAP (set up again and drawn texel by texel in int64)
+#: triangle kinds: nothing to draw; per window width c (WINDOW_WIDTHS), window_kind(c, rows):
+#: one window of that width, 1 .. SHORT_ROWS rows or taller; an exact box wider than the widest
+#: window; any box of a triangle beyond FLOAT_EXACT_SNAP (set up again and drawn texel by texel
+#: in int64)
 KIND_SKIP = 0
 SHORT_ROWS = 4
-KIND_TALL = SHORT_ROWS + 1
-KIND_WIDE = SHORT_ROWS + 2
-KIND_INT64 = SHORT_ROWS + 3
-N_KINDS = SHORT_ROWS + 4
+WINDOW_KINDS = SHORT_ROWS + 1  # per window width: 1 .. SHORT_ROWS rows, taller
+KIND_TALL = WINDOW_KINDS  # (of the narrowest window)
+KIND_WIDE = 1 + len(WINDOW_WIDTHS) * WINDOW_KINDS
+KIND_INT64 = KIND_WIDE + 1
+N_KINDS = KIND_INT64 + 1
+
+
+@nb.njit(inline="always", **JIT_OPTIONS)
+def window_kind(c, rows):
+    """The kind of a box ``rows`` tall in one window of width WINDOW_WIDTHS[c]."""
+    return 1 + c * WINDOW_KINDS + min(rows, WINDOW_KINDS) - 1
 
 
 @nb.njit(inline="always", **JIT_OPTIONS)
@@ -271,8 +278,8 @@ def store_edge(floats, k, i, r, a, b, o):
 
 
 @ngjit_distinct
-def set_up_triangles(corners, start, count, matrix, limit, exact_limit, lanes, last_row, last_col,
-                     fill_rule, ints, floats):
+def set_up_triangles(corners, start, count, matrix, limit, exact_limit, last_row, last_col, fill_rule, ints,
+                     floats):
     """Sections 3-6 for triangles start .. start+count-1 of corners (9, T)
     (:func:`triangle_corners`) under one light's matrix (3, 4) -- transform, snap, box, area,
     orientation, edge functions, depth slopes -- into the records ints (INT_RECORD x
@@ -288,6 +295,8 @@ def set_up_triangles(corners, start, count, matrix, limit, exact_limit, lanes, l
     m00, m01, m02, m03 = matrix[0, 0], matrix[0, 1], matrix[0, 2], matrix[0, 3]
     m10, m11, m12, m13 = matrix[1, 0], matrix[1, 1], matrix[1, 2], matrix[1, 3]
     m20, m21, m22, m23 = matrix[2, 0], matrix[2, 1], matrix[2, 2], matrix[2, 3]
+    # in a map narrower than a window, the window is the map's width
+    w0, w1, w2 = min(WINDOW_WIDTHS[0], last_col + 1), min(WINDOW_WIDTHS[1], last_col + 1), min(WINDOW_WIDTHS[2], last_col + 1)
     for i in range(count):
         t = np.uint64(start + i)  # unsigned: contiguous vector loads, no negative-index select
         u, v, w = np.float64(corners[0, t]), np.float64(corners[1, t]), np.float64(corners[2, t])
@@ -302,9 +311,11 @@ def set_up_triangles(corners, start, count, matrix, limit, exact_limit, lanes, l
         reach = max(max(max(abs(tx0), abs(ty0)), max(abs(tx1), abs(ty1))), max(abs(tx2), abs(ty2)))
         valid = ((abs(tx0) <= limit) & (abs(ty0) <= limit) & (abs(tx1) <= limit)  # False for NaN
                  & (abs(ty1) <= limit) & (abs(tx2) <= limit) & (abs(ty2) <= limit))
-        x0, y0 = snap_exact(tx0, limit), snap_exact(ty0, limit)
-        x1, y1 = snap_exact(tx1, limit), snap_exact(ty1, limit)
-        x2, y2 = snap_exact(tx2, limit), snap_exact(ty2, limit)
+        # snapped without snap_exact's clamp: a corner beyond the limit is skipped (valid), and
+        # the box's bounds are clamped before their conversion (texel_span), even for NaN
+        x0, y0 = np.rint(tx0 * SUBPIXELS), np.rint(ty0 * SUBPIXELS)
+        x1, y1 = np.rint(tx1 * SUBPIXELS), np.rint(ty1 * SUBPIXELS)
+        x2, y2 = np.rint(tx2 * SUBPIXELS), np.rint(ty2 * SUBPIXELS)
         col0, col1 = texel_span(min(x0, min(x1, x2)), max(x0, max(x1, x2)), 0, last_col)
         row0, row1 = texel_span(min(y0, min(y1, y2)), max(y0, max(y1, y2)), 0, last_row)
         area = (x1 - x0) * (y2 - y0) - (y1 - y0) * (x2 - x0)
@@ -314,15 +325,18 @@ def set_up_triangles(corners, start, count, matrix, limit, exact_limit, lanes, l
         z1, z2 = (z2, z1) if neg else (z1, z2)
         area = -area if neg else area
         exact = reach <= exact_limit
-        narrow = exact & (col1 - col0 < lanes)
-        first = min(col0, last_col + 1 - lanes) if narrow else col0  # the window's first column
+        span = col1 - col0
+        window = np.int64(span >= w0) + np.int64(span >= w1)  # the narrowest that holds the box
+        width = w0 if span < w0 else (w1 if span < w1 else w2)
+        narrow = exact & (span < w2)
+        first = min(col0, last_col + 1 - width) if narrow else col0  # the window's first column
         cx = np.float64(first * SUBPIXELS + HALF_PIXEL)
         cy = np.float64(row0 * SUBPIXELS + HALF_PIXEL)
         a0, b0, r0, o0 = edge_setup(x1, y1, x2, y2, cx, cy, fill_rule)  # opposite corner 0
         a1, b1, r1, o1 = edge_setup(x2, y2, x0, y0, cx, cy, fill_rule)
         a2, b2, r2, o2 = edge_setup(x0, y0, x1, y1, cx, cy, fill_rule)
         rows = row1 - row0 + 1
-        kind = (rows if rows <= SHORT_ROWS else KIND_TALL) if narrow else (KIND_WIDE if exact else KIND_INT64)
+        kind = window_kind(window, rows) if narrow else (KIND_WIDE if exact else KIND_INT64)
         drawn = valid & (col0 <= col1) & (row0 <= row1) & ((area != 0) | ~exact)  # int64: its own area test
         ints[REC_KIND * SETUP_CHUNK + i] = kind if drawn else KIND_SKIP
         ints[REC_FIRST * SETUP_CHUNK + i] = first
@@ -371,24 +385,37 @@ def draw_window_rows(flat, r_map, lanes, floats, i, row0, rows, first):
         f2 += b2
 
 
-@ngjit
-def draw_window_lists(flat, r_map, lanes, ints, floats, lists, counts):
-    """Every triangle of kinds 1 .. KIND_TALL of a chunk (lists, counts from
-    :func:`list_kinds`), kind by kind, so that the row count of the next triangle is
-    predictable: it is the kind itself up to SHORT_ROWS.  One call per chunk (a call per
-    triangle would update the arrays' reference counts each time)."""
-    for kind in range(1, KIND_TALL + 1):
+@nb.njit(inline="always", **JIT_OPTIONS)
+def draw_window_kinds(flat, r_map, width, ints, floats, lists, counts, kind0):
+    """Every triangle of the kinds kind0 .. kind0+SHORT_ROWS (one window of ``width`` columns)
+    of a chunk, kind by kind, so that the row count of the next triangle is predictable: it is
+    the kind's up to SHORT_ROWS."""
+    for rows_of_kind in range(1, WINDOW_KINDS + 1):
+        kind = kind0 + rows_of_kind - 1
         for q in range(counts[kind]):
             i = np.uint64(lists[kind * SETUP_CHUNK + q])
             row0 = field(ints, REC_ROW0, i)
-            rows = kind if kind <= SHORT_ROWS else field(ints, REC_ROW1, i) - row0 + 1
-            draw_window_rows(flat, r_map, lanes, floats, i, row0, rows, field(ints, REC_FIRST, i))
+            rows = rows_of_kind if rows_of_kind <= SHORT_ROWS else field(ints, REC_ROW1, i) - row0 + 1
+            draw_window_rows(flat, r_map, width, floats, i, row0, rows, field(ints, REC_FIRST, i))
+
+
+@ngjit
+def draw_window_lists(flat, r_map, ints, floats, lists, counts):
+    """Every triangle drawn in one window (the kinds before KIND_WIDE) of a chunk (lists, counts
+    from :func:`list_kinds`).  Each width's lanes are ``min(r_map, width)``: LLVM then knows the
+    loop's largest trip count and makes it one masked vector of that width, with the products
+    ``a j`` out of the row loop.  One call per chunk (a call per triangle would update the
+    arrays' reference counts each time)."""
+    draw_window_kinds(flat, r_map, min(r_map, WINDOW_WIDTHS[0]), ints, floats, lists, counts, 1)
+    draw_window_kinds(flat, r_map, min(r_map, WINDOW_WIDTHS[1]), ints, floats, lists, counts, 1 + WINDOW_KINDS)
+    draw_window_kinds(flat, r_map, min(r_map, WINDOW_WIDTHS[2]), ints, floats, lists, counts,
+                      1 + 2 * WINDOW_KINDS)
 
 
 @nb.njit(inline="always", **JIT_OPTIONS)
 def draw_wide_box(flat, r_map, lanes, ints, floats, i):
-    """Triangle i (KIND_WIDE, exact) in windows of ``lanes`` columns per row, as in
-    :func:`draw_window_rows`; boxes of SPAN_MIN_WIDTH columns or more only on the columns
+    """Triangle i (KIND_WIDE, exact: its box is wider than the widest window) in windows of
+    ``lanes`` columns per row, as in :func:`draw_window_rows`, only over the columns
     :func:`span_bound` leaves in each row (its float64 estimates of exact values)."""
     row0, row1 = field(ints, REC_ROW0, i), field(ints, REC_ROW1, i)
     col0, col1 = field(ints, REC_COL0, i), field(ints, REC_COL1, i)
@@ -397,17 +424,14 @@ def draw_wide_box(flat, r_map, lanes, ints, floats, i):
     b0, b1, b2 = field(floats, FREC_B, i), field(floats, FREC_B + 1, i), field(floats, FREC_B + 2, i)
     o0, o1, o2 = field(floats, FREC_O, i), field(floats, FREC_O + 1, i), field(floats, FREC_O + 2, i)
     s0, s1, s2 = field(floats, FREC_S, i), field(floats, FREC_S + 1, i), field(floats, FREC_S + 2, i)
-    wide = col1 - col0 >= SPAN_MIN_WIDTH
-    i0 = 1.0 / a0 if wide and a0 != 0 else 0.0
-    i1 = 1.0 / a1 if wide and a1 != 0 else 0.0
-    i2 = 1.0 / a2 if wide and a2 != 0 else 0.0
+    i0 = 1.0 / a0 if a0 != 0 else 0.0
+    i1 = 1.0 / a1 if a1 != 0 else 0.0
+    i2 = 1.0 / a2 if a2 != 0 else 0.0
     row_start = np.uint64(row0 * r_map)
     for _ in range(row0, row1 + 1):
-        lo, hi = col0, col1
-        if wide:
-            lo, hi = span_bound(r0, a0, o0, i0, col0, lo, hi)
-            lo, hi = span_bound(r1, a1, o1, i1, col0, lo, hi)
-            lo, hi = span_bound(r2, a2, o2, i2, col0, lo, hi)
+        lo, hi = span_bound(r0, a0, o0, i0, col0, col0, col1)
+        lo, hi = span_bound(r1, a1, o1, i1, col0, lo, hi)
+        lo, hi = span_bound(r2, a2, o2, i2, col0, lo, hi)
         # draw_window_rows' lane loop written out (a shared inline helper: +2-3 s compile)
         for left in range(lo, hi + 1, lanes):
             first = min(left, r_map - lanes)  # at the right border windows overlap: min is idempotent
@@ -513,8 +537,8 @@ def draw_depth_map(corners, matrix, limit, exact_limit, fill_rule, depth, ints, 
     check = np.int64(0)
     for start in range(0, corners.shape[1], SETUP_CHUNK):
         n = min(SETUP_CHUNK, corners.shape[1] - start)
-        set_up_triangles(corners, start, n, matrix, limit, exact_limit, lanes, depth.shape[0] - 1, r_map - 1,
-                         fill_rule, ints, floats)
+        set_up_triangles(corners, start, n, matrix, limit, exact_limit, depth.shape[0] - 1, r_map - 1, fill_rule,
+                         ints, floats)
         if phase == PHASE_SETUP:
             check += ints[n - 1]
             continue
@@ -522,7 +546,7 @@ def draw_depth_map(corners, matrix, limit, exact_limit, fill_rule, depth, ints, 
         if phase == PHASE_SORT:
             check += counts[KIND_SKIP]
             continue
-        draw_window_lists(flat, r_map, lanes, ints, floats, lists, counts)
+        draw_window_lists(flat, r_map, ints, floats, lists, counts)
         draw_box_lists(flat, r_map, lanes, ints, floats, lists, counts, corners, start, matrix, limit, fill_rule,
                        depth.shape[0] - 1)
     return check

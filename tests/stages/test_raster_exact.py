@@ -399,27 +399,40 @@ def set_up_kinds(vertices, r, exact_limit=K.FLOAT_EXACT_SNAP, matrix=None):
     ints = np.empty(K.INT_RECORD * K.SETUP_CHUNK, np.int64)
     floats = np.empty(K.FLOAT_RECORD * K.SETUP_CHUNK)
     matrix = np.hstack([np.eye(3), np.zeros((3, 1))]) if matrix is None else matrix
-    K.set_up_triangles(corners, 0, len(tri), matrix, K.GUARD_BAND * r, exact_limit, min(K.VECTOR_LANES, r),
-                       r - 1, r - 1, K.FILL_TOP_LEFT, ints, floats)
+    K.set_up_triangles(corners, 0, len(tri), matrix, K.GUARD_BAND * r, exact_limit, r - 1, r - 1, K.FILL_TOP_LEFT,
+                       ints, floats)
     return list(ints[K.REC_KIND * K.SETUP_CHUNK:][:len(tri)])
 
 
-#: one triangle of every kind in a 64 x 64 map (texel centres at k + 0.5), with its kind
+#: one triangle of every kind in a 64 x 64 map (texel centres at k + 0.5), with its kind: the
+#: narrowest window of 4, 8 or 16 columns that holds its box of texel centres, its row count
+W = K.window_kind
 KIND_CASES = [
-    ([[2.1, 3.2, 0.4], [6.9, 3.3, 0.5], [4.0, 3.9, 0.6]], 1),  # one row of centres (y = 3.5)
-    ([[10.1, 3.2, 0.4], [14.9, 3.3, 0.5], [12.0, 4.9, 0.6]], 2),  # rows 3 and 4
-    ([[20.1, 3.2, 0.4], [24.9, 3.3, 0.5], [22.0, 5.9, 0.6]], 3),
-    ([[30.1, 3.2, 0.4], [34.9, 3.3, 0.5], [32.0, 6.9, 0.6]], 4),
+    ([[2.1, 3.2, 0.4], [6.9, 3.3, 0.5], [4.0, 3.9, 0.6]], W(1, 1)),  # columns 2..6, one row (y = 3.5)
+    ([[10.1, 3.2, 0.4], [14.9, 3.3, 0.5], [12.0, 4.9, 0.6]], W(1, 2)),  # rows 3 and 4
+    ([[20.1, 3.2, 0.4], [24.9, 3.3, 0.5], [22.0, 5.9, 0.6]], W(1, 3)),
+    ([[30.1, 3.2, 0.4], [34.9, 3.3, 0.5], [32.0, 6.9, 0.6]], W(1, 4)),
     ([[40.1, 3.2, 0.4], [43.9, 3.3, 0.5], [42.0, 30.9, 0.6]], K.KIND_TALL),  # 4 columns, 28 rows
-    ([[1.2, 40.2, 0.3], [12.8, 40.4, 0.5], [7.0, 47.8, 0.7]], K.KIND_WIDE),  # 12 columns: two windows
-    ([[1.2, 50.2, 0.3], [60.8, 51.4, 0.5], [30.0, 61.8, 0.7]], K.KIND_WIDE),  # 60 columns: span-bounded
-    ([[60.2, 10.1, 0.2], [63.9, 10.3, 0.8], [62.0, 13.9, 0.5]], 4),  # at the right border: window moved left
+    ([[50.1, 3.2, 0.4], [53.9, 3.3, 0.5], [52.0, 3.9, 0.6]], W(0, 1)),  # 4 columns, one row
+    ([[1.2, 40.2, 0.3], [12.8, 40.4, 0.5], [7.0, 47.8, 0.7]], W(2, 8)),  # 12 columns, 8 rows
+    ([[1.2, 20.2, 0.3], [16.8, 20.4, 0.5], [9.0, 21.8, 0.7]], W(2, 2)),  # 16 columns
+    ([[1.2, 24.2, 0.3], [17.8, 24.4, 0.5], [9.0, 25.8, 0.7]], K.KIND_WIDE),  # 17 columns: span-bounded
+    ([[1.2, 50.2, 0.3], [60.8, 51.4, 0.5], [30.0, 61.8, 0.7]], K.KIND_WIDE),  # 60 columns
+    ([[58.2, 10.1, 0.2], [63.9, 10.3, 0.8], [62.0, 13.9, 0.5]], W(1, 4)),  # at the right border: window moved left
+    ([[61.2, 20.1, 0.2], [63.9, 20.3, 0.8], [62.0, 21.9, 0.5]], W(0, 2)),  # the same, narrowest window
     ([[20.6, 20.6, 0.5], [20.9, 20.7, 0.5], [20.7, 20.95, 0.5]], K.KIND_SKIP),  # no texel centre in its box
     ([[20.0, 30.0, 0.5], [25.0, 35.0, 0.5], [30.0, 40.0, 0.5]], K.KIND_SKIP),  # zero area
     ([[1.0, 1.0, 0.5], [3.0, 1.0, 0.5], [2.0, 65 * 64.0, 0.5]], K.KIND_SKIP),  # beyond the 64 R guard
 ]
-KIND_WHY = ["one row", "two rows", "three rows", "four rows", "tall", "two windows", "span-bounded", "border",
+KIND_WHY = ["one row", "two rows", "three rows", "four rows", "tall", "narrowest window", "widest window, tall",
+            "widest window", "span-bounded", "span-bounded, wide", "border", "border, narrowest window",
             "no texel centre", "zero area", "beyond the guard"]
+
+
+def test_window_kinds_are_distinct_and_between_skip_and_wide():
+    kinds = [K.window_kind(c, rows) for c in range(len(K.WINDOW_WIDTHS)) for rows in range(1, K.SHORT_ROWS + 2)]
+    assert sorted(kinds) == list(range(K.KIND_SKIP + 1, K.KIND_WIDE))
+    assert K.window_kind(0, 1000) == K.KIND_TALL and K.N_KINDS == K.KIND_INT64 + 1
 
 
 def test_set_up_gives_every_triangle_its_kind():
