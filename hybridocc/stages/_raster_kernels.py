@@ -370,8 +370,9 @@ def draw_window_rows(flat, r_map, lanes, floats, i, row0, rows, first):
     s0, s1, s2 = field(floats, FREC_S, i), field(floats, FREC_S + 1, i), field(floats, FREC_S + 2, i)
     base = np.uint64(row0 * r_map + first)  # unsigned: no negative-index wrap per lane
     for _ in range(rows):
-        # a trip count known only at run time: LLVM's loop vectoriser turns this loop into one
-        # vector (a constant 8 would be unrolled into scalar code: Numba turns the SLP vectoriser off)
+        # a trip count known only at run time, but bounded (lanes = min(r_map, width)): LLVM's
+        # loop vectoriser makes it one masked vector of that width, with a j out of the row loop
+        # (a constant would be unrolled into scalar code: Numba turns the SLP vectoriser off)
         for j in range(lanes):
             fj = np.float64(j)
             v0, v1, v2 = f0 + a0 * fj, f1 + a1 * fj, f2 + a2 * fj  # E_k, exact
@@ -533,7 +534,7 @@ def draw_depth_map(corners, matrix, limit, exact_limit, fill_rule, depth, ints, 
     (for the profile only)."""
     r_map = depth.shape[1]
     flat = depth.reshape(-1)
-    lanes = min(VECTOR_LANES, r_map)  # maps narrower than 8 texels: one window of their width
+    lanes = min(VECTOR_LANES, r_map)  # the wide boxes' windows (only maps over 16 texels have wide boxes)
     check = np.int64(0)
     for start in range(0, corners.shape[1], SETUP_CHUNK):
         n = min(SETUP_CHUNK, corners.shape[1] - start)
