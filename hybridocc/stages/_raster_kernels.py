@@ -252,10 +252,12 @@ def snap_exact(value, limit):
 @nb.njit(inline="always", **JIT_OPTIONS)
 def texel_span(lo, hi, first, last):
     """:func:`pixel_span` of integer-valued doubles, as int64: ``ceil((lo - 128) / 256)`` and
-    ``floor((hi - 128) / 256)``, clamped to [first, last] (exact: a power-of-two scale; the
-    clamp before the conversion keeps it in range)."""
-    lo = max(np.float64(first), np.ceil((lo - HALF_PIXEL) * (1.0 / SUBPIXELS)))
-    hi = min(np.float64(last), np.floor((hi - HALF_PIXEL) * (1.0 / SUBPIXELS)))
+    ``floor((hi - 128) / 256)``, clamped to [first, last] (exact: a power-of-two scale).  Both
+    ends are clamped on both sides -- lo to [first, last + 1], hi to [first - 1, last], so an
+    empty box stays empty -- before the conversion: every value converted is in range, even for
+    bounds at +-inf, NaN (Numba's ``max(first, NaN)`` is ``first``) or beyond 2^63."""
+    lo = min(max(np.float64(first), np.ceil((lo - HALF_PIXEL) * (1.0 / SUBPIXELS))), np.float64(last + 1))
+    hi = max(min(np.float64(last), np.floor((hi - HALF_PIXEL) * (1.0 / SUBPIXELS))), np.float64(first - 1))
     return np.int64(lo), np.int64(hi)
 
 
@@ -296,7 +298,8 @@ def set_up_triangles(corners, start, count, matrix, limit, exact_limit, last_row
     m10, m11, m12, m13 = matrix[1, 0], matrix[1, 1], matrix[1, 2], matrix[1, 3]
     m20, m21, m22, m23 = matrix[2, 0], matrix[2, 1], matrix[2, 2], matrix[2, 3]
     # in a map narrower than a window, the window is the map's width
-    w0, w1, w2 = min(WINDOW_WIDTHS[0], last_col + 1), min(WINDOW_WIDTHS[1], last_col + 1), min(WINDOW_WIDTHS[2], last_col + 1)
+    r_map = last_col + 1
+    w0, w1, w2 = min(WINDOW_WIDTHS[0], r_map), min(WINDOW_WIDTHS[1], r_map), min(WINDOW_WIDTHS[2], r_map)
     for i in range(count):
         t = np.uint64(start + i)  # unsigned: contiguous vector loads, no negative-index select
         u, v, w = np.float64(corners[0, t]), np.float64(corners[1, t]), np.float64(corners[2, t])
@@ -312,7 +315,8 @@ def set_up_triangles(corners, start, count, matrix, limit, exact_limit, last_row
         valid = ((abs(tx0) <= limit) & (abs(ty0) <= limit) & (abs(tx1) <= limit)  # False for NaN
                  & (abs(ty1) <= limit) & (abs(tx2) <= limit) & (abs(ty2) <= limit))
         # snapped without snap_exact's clamp: a corner beyond the limit is skipped (valid), and
-        # the box's bounds are clamped before their conversion (texel_span), even for NaN
+        # the box's bounds are clamped into range before their conversion (texel_span), even
+        # for corners at +-inf, NaN or beyond 2^63; nothing else converts a float to an integer
         x0, y0 = np.rint(tx0 * SUBPIXELS), np.rint(ty0 * SUBPIXELS)
         x1, y1 = np.rint(tx1 * SUBPIXELS), np.rint(ty1 * SUBPIXELS)
         x2, y2 = np.rint(tx2 * SUBPIXELS), np.rint(ty2 * SUBPIXELS)

@@ -354,7 +354,9 @@ def test_coverage_agrees_with_exact_rational_clipping_many(scene):
 
 @st.composite
 def shadow_case(draw):
-    r = draw(st.sampled_from([5, 8, 16, 31]))  # 5: narrower than one vector of lanes
+    # 3: narrower than the narrowest window; 5: between the 4- and 8-column windows; 12:
+    # narrower than the widest; 31: boxes wider than every window (span-walked)
+    r = draw(st.sampled_from([3, 5, 8, 12, 16, 31]))
     n = draw(st.integers(1, 6))
     # corners within the map, mostly; a few beyond the 64 R guard (dropped)
     coord = st.floats(-0.3 * r, 1.3 * r)
@@ -414,6 +416,8 @@ KIND_CASES = [
     ([[30.1, 3.2, 0.4], [34.9, 3.3, 0.5], [32.0, 6.9, 0.6]], W(1, 4)),
     ([[40.1, 3.2, 0.4], [43.9, 3.3, 0.5], [42.0, 30.9, 0.6]], K.KIND_TALL),  # 4 columns, 28 rows
     ([[50.1, 3.2, 0.4], [53.9, 3.3, 0.5], [52.0, 3.9, 0.6]], W(0, 1)),  # 4 columns, one row
+    ([[40.1, 50.2, 0.4], [47.9, 50.3, 0.5], [44.0, 50.9, 0.6]], W(1, 1)),  # 8 columns
+    ([[40.1, 56.2, 0.4], [48.9, 56.3, 0.5], [44.0, 56.9, 0.6]], W(2, 1)),  # 9 columns
     ([[1.2, 40.2, 0.3], [12.8, 40.4, 0.5], [7.0, 47.8, 0.7]], W(2, 8)),  # 12 columns, 8 rows
     ([[1.2, 20.2, 0.3], [16.8, 20.4, 0.5], [9.0, 21.8, 0.7]], W(2, 2)),  # 16 columns
     ([[1.2, 24.2, 0.3], [17.8, 24.4, 0.5], [9.0, 25.8, 0.7]], K.KIND_WIDE),  # 17 columns: span-bounded
@@ -424,7 +428,8 @@ KIND_CASES = [
     ([[20.0, 30.0, 0.5], [25.0, 35.0, 0.5], [30.0, 40.0, 0.5]], K.KIND_SKIP),  # zero area
     ([[1.0, 1.0, 0.5], [3.0, 1.0, 0.5], [2.0, 65 * 64.0, 0.5]], K.KIND_SKIP),  # beyond the 64 R guard
 ]
-KIND_WHY = ["one row", "two rows", "three rows", "four rows", "tall", "narrowest window", "widest window, tall",
+KIND_WHY = ["one row", "two rows", "three rows", "four rows", "tall", "narrowest window", "8 columns", "9 columns",
+            "widest window, tall",
             "widest window", "span-bounded", "span-bounded, wide", "border", "border, narrowest window",
             "no texel centre", "zero area", "beyond the guard"]
 
@@ -453,7 +458,7 @@ def test_every_kind_of_triangle_matches_the_reference(fill_rule):
     vertices = np.concatenate([np.asarray(v, np.float32) for v, _ in KIND_CASES])
     faces = np.arange(len(vertices)).reshape(-1, 3)
     matrix = np.hstack([np.eye(3), np.zeros((3, 1))])
-    for r, scale in ((64, 1.0), (5, 5 / 64)):
+    for r, scale in ((64, 1.0), (12, 12 / 64), (5, 5 / 64), (3, 3 / 64)):
         v = (vertices * np.float32([scale, scale, 1])).astype(np.float32)
         expected = ref.shadow_map(v, faces, matrix, r, fill_rule)
         assert (expected < 1).sum() >= (300 if r == 64 else 3)  # the premise: the triangles cover texels
@@ -496,9 +501,30 @@ def test_a_corner_beyond_the_float_exact_range_sends_its_triangle_down_the_int64
         far[2][axis] = K.FLOAT_EXACT_SNAP  # far outside the 2048 map, inside its 64 R guard
         vertices = np.array(small + far)
         matrix = np.hstack([np.eye(3), np.zeros((3, 1))])
-        assert set_up_kinds(vertices, 2048, matrix=matrix) == [1, kind]
+        assert set_up_kinds(vertices, 2048, matrix=matrix) == [K.window_kind(0, 1), kind]
         matrix[axis, axis] = np.nextafter(1.0, 2.0)  # the far corner's |t| one ulp above the bound
-        assert set_up_kinds(vertices, 2048, matrix=matrix) == [1, K.KIND_INT64]
+        assert set_up_kinds(vertices, 2048, matrix=matrix) == [K.window_kind(0, 1), K.KIND_INT64]
+
+
+@pytest.mark.parametrize("far", [1e30, -1e30, 3e38, np.inf, -np.inf, np.nan])
+def test_corners_far_beyond_the_guard_are_skipped_without_converting_them(far):
+    """The vector set-up snaps without clamping (a corner beyond 64 R is skipped), so the box
+    bounds of a triangle whose corners all lie beyond 2^63 texels, at infinity or at NaN are
+    clamped into the map's range before they become integers: the triangle is skipped and draws
+    nothing, and the triangle beside it is drawn as usual."""
+    r = 16
+    near = [[2.2, 3.2, 0.5], [5.8, 3.4, 0.5], [4.0, 4.9, 0.5]]  # columns 2..5, rows 3..4
+    vertices = np.array(near + [[far, far, 0.5], [far, far, 0.6], [far, far, 0.7]])
+    assert set_up_kinds(vertices, r) == [K.window_kind(0, 2), K.KIND_SKIP]
+    maps = np.ones((1, r, r), np.float32)
+    matrix = np.hstack([np.eye(3), np.zeros((3, 1))])
+    K.rasterize_depth_maps(vertices.astype(np.float32), np.array([[0, 1, 2], [3, 4, 5]], np.int32), matrix[None],
+                           K.FILL_TOP_LEFT, maps)
+    alone = np.ones((1, r, r), np.float32)
+    K.rasterize_depth_maps(vertices[:3].astype(np.float32), np.array([[0, 1, 2]], np.int32), matrix[None],
+                           K.FILL_TOP_LEFT, alone)
+    assert (alone < 1).sum() >= 3  # the near triangle covers texels (the premise)
+    np.testing.assert_array_equal(maps, alone)
 
 
 def test_shadow_map_triangle_beyond_the_guard_is_dropped():
