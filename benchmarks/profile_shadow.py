@@ -8,12 +8,14 @@ after one phase (hybridocc._raster_kernels.PHASE_*), on the same batches as a fr
 
 * set-up: every triangle's corners transformed and snapped, its box, area, edge functions and
   depth slopes into records, SETUP_CHUNK triangles at a time (the vectorised loop), no texel visited;
-* sort: + each chunk's triangles listed by kind (empty, 1-4 rows, tall, wide, int64);
-* full: + every candidate texel tested, depth computed and written (the real kernel).
+* sort: + each chunk's triangles listed by kind (empty; per window width of 4, 8 or 16
+  columns 1-4 rows or taller; wider; int64);
+* full: + every candidate texel tested, depth computed and written.
 
-The phases run interleaved (set-up, sort, full, set-up, ...) and each keeps its
-fastest repeat, so a load that changes during the run disturbs them alike; the load average
-is recorded.  Writes ``benchmarks/results/profile.md`` and ``profile.json``.
+Beside them, the production kernel (``draw_depth_maps``: the same work, compiled with its phase
+a constant) on the same batches: the headline triangles/s.  The runs are interleaved (set-up,
+sort, full, kernel, set-up, ...) and each keeps its fastest repeat, so a load that changes
+during the run disturbs them alike; the load average is recorded.  Writes ``benchmarks/results/profile.md`` and ``profile.json``.
 
     python benchmarks/profile_shadow.py [--lights 128] [--resolution 512] [--repeats 5]
 """
@@ -55,7 +57,7 @@ def shadow_phases(lights, resolution, repeats):
     start = time.perf_counter()
     corners = K.triangle_corners(scene.vertices, K.drawable_triangles(scene.vertices, scene.faces))
     per_frame = time.perf_counter() - start
-    phases = {"set-up": K.PHASE_SETUP, "sort": K.PHASE_SORT, "full": K.PHASE_FULL}
+    phases = {"set-up": K.PHASE_SETUP, "sort": K.PHASE_SORT, "full": K.PHASE_FULL, "kernel": None}
     matrices = [np.ascontiguousarray(frames.matrices[s:s + batch]) for s in range(0, lights, batch)]
     maps = np.ones((batch, resolution, resolution), np.float32)
     checks = np.empty(batch, np.int64)
@@ -65,8 +67,12 @@ def shadow_phases(lights, resolution, repeats):
             elapsed = cpu = 0.0
             for m in matrices:
                 start, start_cpu = time.perf_counter(), cpu_seconds()
-                K.profile_depth_maps(corners, m, np.arange(len(m)), K.worker_count(len(m)), K.FILL_TOP_LEFT,
-                                     maps[:len(m)], phase, checks[:len(m)])
+                if phase is None:  # the production kernel
+                    K.draw_depth_maps(corners, m, np.arange(len(m)), K.worker_count(len(m)), K.FILL_TOP_LEFT,
+                                      K.FLOAT_EXACT_SNAP, maps[:len(m)])
+                else:
+                    K.profile_depth_maps(corners, m, np.arange(len(m)), K.worker_count(len(m)), K.FILL_TOP_LEFT,
+                                         maps[:len(m)], phase, checks[:len(m)])
                 elapsed += time.perf_counter() - start
                 cpu += cpu_seconds() - start_cpu
             if repeat:
@@ -122,11 +128,16 @@ def main():
     previous = previous_cpu = 0.0
     pairs = triangles * args.lights
     for name, t in phases.items():
+        if name == "kernel":
+            continue
         c = phases_cpu[name]
         lines.append(f"| {name} | {t:.3f} | {t - previous:.3f} | {c:.3f} | {c - previous_cpu:.3f} | "
                      f"{(c - previous_cpu) / phases_cpu['full']:.0%} | {(c - previous_cpu) / pairs * 1e9:.1f} |")
         previous, previous_cpu = t, c
-    lines.append(f"\nShadow pass: {pairs / phases['full'] / 1e6:.1f} M triangles/s.")
+    lines.append(f"\nShadow pass, the production kernel (`draw_depth_maps`) on the same batches: "
+                 f"**{phases['kernel']:.3f} s** wall, {phases_cpu['kernel']:.3f} s CPU: "
+                 f"**{pairs / phases['kernel'] / 1e6:.1f} M triangles/s** (the phase kernel's full run: "
+                 f"{pairs / phases['full'] / 1e6:.1f} M; its phase is a run-time value).")
     RESULTS.mkdir(parents=True, exist_ok=True)
     text = "\n".join(lines) + "\n"
     notes = Path(__file__).resolve().parent / "profile_notes.md"
