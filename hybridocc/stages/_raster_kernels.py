@@ -252,10 +252,11 @@ def snap_exact(value, limit):
 @nb.njit(inline="always", **JIT_OPTIONS)
 def texel_span(lo, hi, first, last):
     """:func:`pixel_span` of integer-valued doubles, as int64: ``ceil((lo - 128) / 256)`` and
-    ``floor((hi - 128) / 256)``, clamped to [first, last] (exact: a power-of-two scale).  Both
-    ends are clamped on both sides -- lo to [first, last + 1], hi to [first - 1, last], so an
-    empty box stays empty -- before the conversion: every value converted is in range, even for
-    bounds at +-inf, NaN (Numba's ``max(first, NaN)`` is ``first``) or beyond 2^63."""
+    ``floor((hi - 128) / 256)`` (exact: a power-of-two scale), lo clamped to [first, last + 1]
+    and hi to [first - 1, last] -- the same as [first, last] wherever the box meets the map, and
+    an empty box stays empty.  The clamps come before the conversion, so every value converted
+    is in range, even for bounds at +-inf, NaN (Numba's ``max(first, NaN)`` is ``first``) or
+    beyond 2^63."""
     lo = min(max(np.float64(first), np.ceil((lo - HALF_PIXEL) * (1.0 / SUBPIXELS))), np.float64(last + 1))
     hi = max(min(np.float64(last), np.floor((hi - HALF_PIXEL) * (1.0 / SUBPIXELS))), np.float64(first - 1))
     return np.int64(lo), np.int64(hi)
@@ -333,7 +334,7 @@ def set_up_triangles(corners, start, count, matrix, limit, exact_limit, last_row
         window = np.int64(span >= w0) + np.int64(span >= w1)  # the narrowest that holds the box
         width = w0 if span < w0 else (w1 if span < w1 else w2)
         narrow = exact & (span < w2)
-        first = min(col0, last_col + 1 - width) if narrow else col0  # the window's first column
+        first = min(col0, r_map - width) if narrow else col0  # the window's first column
         cx = np.float64(first * SUBPIXELS + HALF_PIXEL)
         cy = np.float64(row0 * SUBPIXELS + HALF_PIXEL)
         a0, b0, r0, o0 = edge_setup(x1, y1, x2, y2, cx, cy, fill_rule)  # opposite corner 0
@@ -411,10 +412,9 @@ def draw_window_lists(flat, r_map, ints, floats, lists, counts):
     loop's largest trip count and makes it one masked vector of that width, with the products
     ``a j`` out of the row loop.  One call per chunk (a call per triangle would update the
     arrays' reference counts each time)."""
-    draw_window_kinds(flat, r_map, min(r_map, WINDOW_WIDTHS[0]), ints, floats, lists, counts, 1)
-    draw_window_kinds(flat, r_map, min(r_map, WINDOW_WIDTHS[1]), ints, floats, lists, counts, 1 + WINDOW_KINDS)
-    draw_window_kinds(flat, r_map, min(r_map, WINDOW_WIDTHS[2]), ints, floats, lists, counts,
-                      1 + 2 * WINDOW_KINDS)
+    draw_window_kinds(flat, r_map, min(r_map, WINDOW_WIDTHS[0]), ints, floats, lists, counts, window_kind(0, 1))
+    draw_window_kinds(flat, r_map, min(r_map, WINDOW_WIDTHS[1]), ints, floats, lists, counts, window_kind(1, 1))
+    draw_window_kinds(flat, r_map, min(r_map, WINDOW_WIDTHS[2]), ints, floats, lists, counts, window_kind(2, 1))
 
 
 @nb.njit(inline="always", **JIT_OPTIONS)
