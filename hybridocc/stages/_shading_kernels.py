@@ -78,10 +78,80 @@ def fill_noise_texture(seed, out):
         out[t // size, t % size, 1] = np.float32(y)
 
 
+#: a row's covered pixels in segments of this many: a light that no normal of a segment can
+#: face is not looked up there (:func:`facing_segments`)
+SEGMENT = 16
+#: how far below zero a segment's bound on c = n.d must lie, relative to sum |n_k| |d_k|: far
+#: more than the rounding of the bound and of any pixel's c (a few units of 2^-53 of that sum)
+FACING_MARGIN = 1e-12
+
+
+@ngjit
+def bound_segments(n, nx, ny, nz, bounds):
+    """bounds (10, ceil(n / SEGMENT)) float64 of the n covered pixels' normals nx, ny, nz (n,):
+    per segment the least and the greatest of each component, the largest magnitude of each,
+    and 1 where every component is finite (0: the segment is always looked up)."""
+    for s in range((n + SEGMENT - 1) // SEGMENT):
+        lo_x = lo_y = lo_z = np.inf
+        hi_x = hi_y = hi_z = -np.inf
+        finite = True
+        for j in range(s * SEGMENT, min(n, s * SEGMENT + SEGMENT)):
+            x, y, z = nx[j], ny[j], nz[j]
+            finite &= np.isfinite(x) & np.isfinite(y) & np.isfinite(z)
+            lo_x, lo_y, lo_z = min(lo_x, x), min(lo_y, y), min(lo_z, z)
+            hi_x, hi_y, hi_z = max(hi_x, x), max(hi_y, y), max(hi_z, z)
+        bounds[0, s], bounds[1, s], bounds[2, s] = lo_x, lo_y, lo_z
+        bounds[3, s], bounds[4, s], bounds[5, s] = hi_x, hi_y, hi_z
+        bounds[6, s], bounds[7, s] = max(-lo_x, hi_x), max(-lo_y, hi_y)
+        bounds[8, s], bounds[9, s] = max(-lo_z, hi_z), 1.0 if finite else 0.0
+
+
 @ngjit_distinct
-def look_up_row(n, px, py, pz, nx, ny, nz, noise_col, noise_row, size, shift, m, d, e, w_b, depth, res,
+def face_away(n_bounds, bounds, directions_t, away):
+    """away (B, n_bounds) float64: 1 where every pixel of segment s (:func:`bound_segments`)
+    certainly faces away from light b (directions_t (3, B): d_b's components as rows), else 0.
+
+    Certainly: every pixel's float64 c = n.d is <= 0.  The bound
+    ``u = max(lo_x dx, hi_x dx) + max(lo_y dy, hi_y dy) + max(lo_z dz, hi_z dz)`` is at least
+    every exact n.d of the segment, and a pixel's c differs from its exact value, as the
+    computed u from its own, by less than 2^-51 sum |n_k d_k|; so ``u + margin < 0`` with margin
+    FACING_MARGIN sum max|n_k| |d_k| proves c < 0.  Vectorised across the lights."""
+    dx, dy, dz = directions_t[0], directions_t[1], directions_t[2]
+    for s in range(n_bounds):
+        lo_x, lo_y, lo_z = bounds[0, s], bounds[1, s], bounds[2, s]
+        hi_x, hi_y, hi_z = bounds[3, s], bounds[4, s], bounds[5, s]
+        big_x, big_y, big_z, finite = bounds[6, s], bounds[7, s], bounds[8, s], bounds[9, s] != 0.0
+        for b in range(dx.shape[0]):
+            upper = ((max(lo_x * dx[b], hi_x * dx[b]) + max(lo_y * dy[b], hi_y * dy[b]))
+                     + max(lo_z * dz[b], hi_z * dz[b]))
+            scale = (big_x * abs(dx[b]) + big_y * abs(dy[b])) + big_z * abs(dz[b])
+            away[b, s] = 1.0 if finite & (upper + FACING_MARGIN * scale < 0.0) else 0.0
+
+
+@ngjit
+def facing_runs(n, away, runs):
+    """The runs of the n covered pixels of a row where some pixel may face the light (away
+    (n_bounds,) one light's row of :func:`face_away`): pixels runs[2 r] .. runs[2 r + 1] - 1
+    for r below the count returned, neighbouring segments merged into one run."""
+    count = np.int64(0)
+    for s in range((n + SEGMENT - 1) // SEGMENT):
+        if away[s] != 0.0:
+            continue
+        start, stop = s * SEGMENT, min(n, s * SEGMENT + SEGMENT)
+        if count > 0 and runs[2 * count - 1] == start:
+            runs[2 * count - 1] = stop
+        else:
+            runs[2 * count], runs[2 * count + 1] = start, stop
+            count += 1
+    return count
+
+
+@ngjit_distinct
+def look_up_row(runs, n_runs, px, py, pz, nx, ny, nz, noise_col, noise_row, size, shift, m, d, e, w_b, depth, res,
                 noise_radius, bias_texels, texel_size, depth_range, acc_r, acc_g, acc_b, acc_w, acc_v):
-    """One light's lookups for the n covered pixels of a row, added into their accumulators.
+    """One light's lookups for a row's covered pixels in the runs j = runs[2 r] .. runs[2 r + 1]
+    - 1, r < n_runs (:func:`facing_runs`: every other pixel faces away from the light, and its
+    sums stay as they are), added into their accumulators.
 
     px .. nz (n,) float64 positions and normals; noise_col (n,) int64 each pixel's column mod S;
     noise_row (2 S,) float32 the light's noise-tile row, interleaved x, y; shift its column
@@ -99,31 +169,34 @@ def look_up_row(n, px, py, pz, nx, ny, nz, noise_col, noise_row, size, shift, m,
     e0, e1, e2 = e[0], e[1], e[2]
     slope = HALF_TEXEL_DIAGONAL + noise_radius
     res_f = np.float64(res)
-    for j in range(n):
-        cos_l = (nx[j] * dx + ny[j] * dy) + nz[j] * dz
-        xs = ((m00 * px[j] + m01 * py[j]) + m02 * pz[j]) + m03
-        ys = ((m10 * px[j] + m11 * py[j]) + m12 * pz[j]) + m13
-        zs = ((m20 * px[j] + m21 * py[j]) + m22 * pz[j]) + m23
-        nc = noise_col[j] + shift  # (col + shift) mod S without a division per lane
-        nc = nc - size if nc >= size else nc
-        # clamped to [-1, R] before the conversion, which changes no texel index or outcome but
-        # converts no out-of-range float (a huge noise radius) and no NaN (max(-1, NaN) is -1)
-        tx = np.int64(np.floor(min(max(-1.0, xs + noise_radius * np.float64(noise_row[np.uint64(2 * nc)])), res_f)))
-        ty = np.int64(np.floor(min(max(-1.0, ys + noise_radius * np.float64(noise_row[np.uint64(2 * nc + 1)])), res_f)))
-        inside = (tx >= 0) & (tx < res) & (ty >= 0) & (ty < res)  # outside the map: lit
-        k = np.uint64(ty * res + tx) if inside else np.uint64(0)  # unsigned: no negative-index select
-        # the test sits behind the occluder (paper, Fig. 1): a constant part, plus the depth a
-        # plane at this slope gains over the half texel diagonal and the noise
-        cos_b = min(cos_l, 1.0)  # a float32 normal can give c > 1 by rounding: sqrt(<0) = NaN
-        tan_l = np.sqrt(1.0 - cos_b * cos_b) / cos_b
-        bias = texel_size * (bias_texels + slope * tan_l) / depth_range
-        visible = 0.0 if inside & (zs - bias > np.float64(depth[k])) else 1.0
-        unlit = cos_l <= 0.0
-        acc_r[j] = acc_r[j] if unlit else acc_r[j] + e0 * cos_l * visible
-        acc_g[j] = acc_g[j] if unlit else acc_g[j] + e1 * cos_l * visible
-        acc_b[j] = acc_b[j] if unlit else acc_b[j] + e2 * cos_l * visible
-        acc_w[j] = acc_w[j] if unlit else acc_w[j] + w_b * cos_l
-        acc_v[j] = acc_v[j] if unlit else acc_v[j] + w_b * cos_l * visible
+    for r in range(n_runs):
+        first = np.uint64(runs[2 * r])  # unsigned: no negative-index select per lane
+        for i in range(runs[2 * r + 1] - runs[2 * r]):
+            j = first + np.uint64(i)
+            cos_l = (nx[j] * dx + ny[j] * dy) + nz[j] * dz
+            xs = ((m00 * px[j] + m01 * py[j]) + m02 * pz[j]) + m03
+            ys = ((m10 * px[j] + m11 * py[j]) + m12 * pz[j]) + m13
+            zs = ((m20 * px[j] + m21 * py[j]) + m22 * pz[j]) + m23
+            nc = noise_col[j] + shift  # (col + shift) mod S without a division per lane
+            nc = nc - size if nc >= size else nc
+            # clamped to [-1, R] before the conversion, which changes no texel index or outcome but
+            # converts no out-of-range float (a huge noise radius) and no NaN (max(-1, NaN) is -1)
+            tx = np.int64(np.floor(min(max(-1.0, xs + noise_radius * np.float64(noise_row[np.uint64(2 * nc)])), res_f)))
+            ty = np.int64(np.floor(min(max(-1.0, ys + noise_radius * np.float64(noise_row[np.uint64(2 * nc + 1)])), res_f)))
+            inside = (tx >= 0) & (tx < res) & (ty >= 0) & (ty < res)  # outside the map: lit
+            k = np.uint64(ty * res + tx) if inside else np.uint64(0)  # unsigned: no negative-index select
+            # the test sits behind the occluder (paper, Fig. 1): a constant part, plus the depth a
+            # plane at this slope gains over the half texel diagonal and the noise
+            cos_b = min(cos_l, 1.0)  # a float32 normal can give c > 1 by rounding: sqrt(<0) = NaN
+            tan_l = np.sqrt(1.0 - cos_b * cos_b) / cos_b
+            bias = texel_size * (bias_texels + slope * tan_l) / depth_range
+            visible = 0.0 if inside & (zs - bias > np.float64(depth[k])) else 1.0
+            unlit = cos_l <= 0.0
+            acc_r[j] = acc_r[j] if unlit else acc_r[j] + e0 * cos_l * visible
+            acc_g[j] = acc_g[j] if unlit else acc_g[j] + e1 * cos_l * visible
+            acc_b[j] = acc_b[j] if unlit else acc_b[j] + e2 * cos_l * visible
+            acc_w[j] = acc_w[j] if unlit else acc_w[j] + w_b * cos_l
+            acc_v[j] = acc_v[j] if unlit else acc_v[j] + w_b * cos_l * visible
 
 
 @ngjit_parallel
@@ -150,11 +223,17 @@ def accumulate_lights(position, normal, covered, directions, irradiance, weight,
     height, width = covered.shape
     n_lights, res = maps.shape[0], maps.shape[1]
     size = noise.shape[0]
+    n_bounds_max = (width + SEGMENT - 1) // SEGMENT
     cols_of = np.empty((workers, width), np.int64)
     noise_cols_of = np.empty((workers, width), np.int64)
     columns_of = np.empty((workers, 11, width))  # allocated once: per row, threads queue for the allocator
+    bounds_of = np.empty((workers, 10, n_bounds_max))
+    runs_of = np.empty((workers, 2 * n_bounds_max), np.int64)
+    away_of = np.empty((workers, n_lights, n_bounds_max))
+    directions_t = np.ascontiguousarray(directions.T)
     for w in prange(workers):
         cols, noise_col, columns = cols_of[w], noise_cols_of[w], columns_of[w]
+        bounds, runs, away = bounds_of[w], runs_of[w], away_of[w]
         px, py, pz, nx, ny, nz = columns[0], columns[1], columns[2], columns[3], columns[4], columns[5]
         acc_r, acc_g, acc_b, acc_w, acc_v = columns[6], columns[7], columns[8], columns[9], columns[10]
         for row in range(w, height, workers):
@@ -169,9 +248,14 @@ def accumulate_lights(position, normal, covered, directions, irradiance, weight,
                     n += 1
             if n == 0:
                 continue
+            bound_segments(n, nx, ny, nz, bounds)
+            face_away((n + SEGMENT - 1) // SEGMENT, bounds, directions_t, away)
             for b in range(n_lights):
-                look_up_row(n, px, py, pz, nx, ny, nz, noise_col, noise[(row + shifts[b, 0]) % size].reshape(-1),
-                            size, shifts[b, 1] % size, matrices[b], directions[b], irradiance[b], weight[b],
+                n_runs = facing_runs(n, away[b], runs)
+                if n_runs == 0:
+                    continue
+                look_up_row(runs, n_runs, px, py, pz, nx, ny, nz, noise_col,
+                            noise[(row + shifts[b, 0]) % size].reshape(-1), size, shifts[b, 1] % size, matrices[b], directions[b], irradiance[b], weight[b],
                             maps[b].reshape(-1), res, noise_radius, bias_texels, texel_size[b], depth_range[b],
                             acc_r, acc_g, acc_b, acc_w, acc_v)
             for j in range(n):

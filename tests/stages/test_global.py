@@ -161,7 +161,7 @@ def _one_lookup(noise_radius, position, noise_x=0.6):
     column = lambda v: np.array([v], np.float64)  # noqa: E731
     sums = [np.zeros(1) for _ in range(5)]
     m = np.array([[4.0, 0.0, 0.0, 0.0], [0.0, 0.0, 4.0, 0.0], [0.0, 0.0, 0.0, 0.5]])  # x = 4 p_x, y = 4 p_z, z = 0.5
-    K.look_up_row(1, column(position[0]), column(position[1]), column(position[2]), column(0.0), column(1.0),
+    K.look_up_row(np.array([0, 1]), 1, column(position[0]), column(position[1]), column(position[2]), column(0.0), column(1.0),
                   column(0.0), np.zeros(1, np.int64), np.array([noise_x, 0.0], np.float32), 1, 0, m,
                   np.array([0.0, 1.0, 0.0]), np.ones(3), 1.0, np.zeros(16, np.float32), 4, noise_radius, 0.0, 1.0,
                   1.0, *sums)
