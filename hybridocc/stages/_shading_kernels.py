@@ -79,18 +79,15 @@ def fill_noise_texture(seed, out):
 
 
 #: a row's covered pixels in segments of this many: a light that no normal of a segment can
-#: face is not looked up there (:func:`facing_segments`)
+#: face is not looked up there (:func:`face_away`, :func:`facing_runs`)
 SEGMENT = 16
-#: how far below zero a segment's bound on c = n.d must lie, relative to sum |n_k| |d_k|: far
-#: more than the rounding of the bound and of any pixel's c (a few units of 2^-53 of that sum)
-FACING_MARGIN = 1e-12
 
 
 @ngjit
 def bound_segments(n, nx, ny, nz, bounds):
-    """bounds (10, ceil(n / SEGMENT)) float64 of the n covered pixels' normals nx, ny, nz (n,):
-    per segment the least and the greatest of each component, the largest magnitude of each,
-    and 1 where every component is finite (0: the segment is always looked up)."""
+    """bounds (7, ceil(n / SEGMENT)) float64 of the n covered pixels' normals nx, ny, nz (n,):
+    per segment the least and the greatest of each component, and 1 where every component is
+    finite (0: the segment is always looked up; Numba's min and max would pass over a NaN)."""
     for s in range((n + SEGMENT - 1) // SEGMENT):
         lo_x = lo_y = lo_z = np.inf
         hi_x = hi_y = hi_z = -np.inf
@@ -102,30 +99,32 @@ def bound_segments(n, nx, ny, nz, bounds):
             hi_x, hi_y, hi_z = max(hi_x, x), max(hi_y, y), max(hi_z, z)
         bounds[0, s], bounds[1, s], bounds[2, s] = lo_x, lo_y, lo_z
         bounds[3, s], bounds[4, s], bounds[5, s] = hi_x, hi_y, hi_z
-        bounds[6, s], bounds[7, s] = max(-lo_x, hi_x), max(-lo_y, hi_y)
-        bounds[8, s], bounds[9, s] = max(-lo_z, hi_z), 1.0 if finite else 0.0
+        bounds[6, s] = 1.0 if finite else 0.0
 
 
 @ngjit_distinct
 def face_away(n_bounds, bounds, directions_t, away):
     """away (B, n_bounds) float64: 1 where every pixel of segment s (:func:`bound_segments`)
-    certainly faces away from light b (directions_t (3, B): d_b's components as rows), else 0.
+    certainly faces away from light b (directions_t (3, >= B): d_b's components as rows), else 0.
 
-    Certainly: every pixel's float64 c = n.d is <= 0.  The bound
-    ``u = max(lo_x dx, hi_x dx) + max(lo_y dy, hi_y dy) + max(lo_z dz, hi_z dz)`` is at least
-    every exact n.d of the segment, and a pixel's c differs from its exact value, as the
-    computed u from its own, by less than 2^-51 sum |n_k d_k|; so ``u + margin < 0`` with margin
-    FACING_MARGIN sum max|n_k| |d_k| proves c < 0.  Vectorised across the lights."""
+    Certainly: every pixel's float64 ``c = (n_x d_x + n_y d_y) + n_z d_z`` is < 0.  The bound
+    ``u = (max(lo_x d_x, hi_x d_x) + max(lo_y d_y, hi_y d_y)) + max(lo_z d_z, hi_z d_z)`` is
+    computed in the same order, and rounding never reverses an order: each of a pixel's
+    rounded products is at most the larger rounded product of its component's bounds, and a
+    rounded sum grows with each term, so ``c <= u`` in floating point itself (subnormals and
+    overflow included) -- ``u < 0`` proves ``c < 0`` without a margin.  A NaN ``c`` needs an
+    infinite product, which makes ``u`` infinite or NaN; non-finite normals (the segment's flag)
+    and directions are never left out.  Vectorised across the lights."""
     dx, dy, dz = directions_t[0], directions_t[1], directions_t[2]
     for s in range(n_bounds):
         lo_x, lo_y, lo_z = bounds[0, s], bounds[1, s], bounds[2, s]
         hi_x, hi_y, hi_z = bounds[3, s], bounds[4, s], bounds[5, s]
-        big_x, big_y, big_z, finite = bounds[6, s], bounds[7, s], bounds[8, s], bounds[9, s] != 0.0
-        for b in range(dx.shape[0]):
+        finite = bounds[6, s] != 0.0
+        for b in range(away.shape[0]):
             upper = ((max(lo_x * dx[b], hi_x * dx[b]) + max(lo_y * dy[b], hi_y * dy[b]))
                      + max(lo_z * dz[b], hi_z * dz[b]))
-            scale = (big_x * abs(dx[b]) + big_y * abs(dy[b])) + big_z * abs(dz[b])
-            away[b, s] = 1.0 if finite & (upper + FACING_MARGIN * scale < 0.0) else 0.0
+            sure = finite & np.isfinite(dx[b]) & np.isfinite(dy[b]) & np.isfinite(dz[b])
+            away[b, s] = 1.0 if sure & (upper < 0.0) else 0.0
 
 
 @ngjit
@@ -227,7 +226,7 @@ def accumulate_lights(position, normal, covered, directions, irradiance, weight,
     cols_of = np.empty((workers, width), np.int64)
     noise_cols_of = np.empty((workers, width), np.int64)
     columns_of = np.empty((workers, 11, width))  # allocated once: per row, threads queue for the allocator
-    bounds_of = np.empty((workers, 10, n_bounds_max))
+    bounds_of = np.empty((workers, 7, n_bounds_max))
     runs_of = np.empty((workers, 2 * n_bounds_max), np.int64)
     away_of = np.empty((workers, n_lights, n_bounds_max))
     directions_t = np.ascontiguousarray(directions.T)

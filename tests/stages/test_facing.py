@@ -16,7 +16,7 @@ from test_global import _accumulate, _lookup_inputs
 
 def _away(normals, directions):
     """face_away for one segment of normals (m, 3) float32 and lights (B, 3): (B,) bool."""
-    bounds = np.empty((10, 1))
+    bounds = np.empty((7, 1))
     n = np.ascontiguousarray(normals.astype(np.float64).T)
     K.bound_segments(len(normals), n[0], n[1], n[2], bounds)
     away = np.empty((len(directions), 1))
@@ -52,8 +52,9 @@ def test_a_segment_left_out_never_holds_a_pixel_that_faces_the_light(seed, m, ti
 
 
 def test_a_segment_facing_away_is_left_out_and_one_with_a_lit_pixel_is_not():
-    """The bound does its work: normals within 30 degrees of -d are left out; one pixel at
-    c = +2^-30 among them keeps the segment; a NaN or infinite normal keeps it too."""
+    """The bound does its work: normals within 30 degrees of -d are left out; one pixel at a
+    tiny positive c among them keeps the segment; so does a NaN or infinite normal component
+    (any of the three) or a non-finite light direction."""
     rng = np.random.default_rng(1)
     d = _unit(np.array([0.3, -0.5, 0.8]))
     around = _unit(-d + 0.5 * _unit(np.cross(d, rng.normal(size=(K.SEGMENT, 3)))))
@@ -61,13 +62,16 @@ def test_a_segment_facing_away_is_left_out_and_one_with_a_lit_pixel_is_not():
     assert (_cosines(normals, d) < -0.8).all()
     assert _away(normals, [d]).all()
     perpendicular = _unit(np.cross(d, [1.0, 0.0, 0.0]))
-    normals[5] = _unit(perpendicular + 2.0**-30 * d).astype(np.float32)
-    if _cosines(normals[5:6], d)[0] > 0:  # float32 rounding decides the sign: take the case c > 0
-        assert not _away(normals, [d]).any()
+    normals[5] = _unit(perpendicular + 2.0**-26 * d).astype(np.float32)
+    assert 0.0 < _cosines(normals[5:6], d)[0] < 1e-6  # after float32 rounding
+    assert not _away(normals, [d]).any()
     for bad in (np.nan, np.inf, -np.inf):
-        spoiled = around.astype(np.float32)
-        spoiled[3, 1] = bad
-        assert not _away(spoiled, [d]).any()
+        for k in range(3):
+            spoiled = around.astype(np.float32)
+            spoiled[3, k] = bad
+            assert not _away(spoiled, [d]).any()
+    for bad in (np.nan, np.inf, -np.inf):
+        assert not _away(around.astype(np.float32), [[bad, d[1], d[2]], [d[0], bad, d[2]], [d[0], d[1], bad]]).any()
 
 
 def _reference_sums(inputs, start):
@@ -79,26 +83,26 @@ def _reference_sums(inputs, start):
     rows, cols = np.nonzero(covered)
     p, n = position[rows, cols].astype(np.float64), normal[rows, cols].astype(np.float64)
     size, res = noise.shape[0], maps.shape[1]
-    for b, d in enumerate(directions):
-        c = (n[:, 0] * d[0] + n[:, 1] * d[1]) + n[:, 2] * d[2]
-        m = matrices[b]
-        x, y, z = (((m[k, 0] * p[:, 0] + m[k, 1] * p[:, 1]) + m[k, 2] * p[:, 2]) + m[k, 3] for k in range(3))
-        offset = noise[(rows + shifts[b, 0]) % size, (cols + shifts[b, 1]) % size].astype(np.float64)
-        tx = np.floor(np.clip(x + radius * offset[:, 0], -1.0, res)).astype(np.int64)
-        ty = np.floor(np.clip(y + radius * offset[:, 1], -1.0, res)).astype(np.int64)
-        inside = (tx >= 0) & (tx < res) & (ty >= 0) & (ty < res)
-        stored = maps[b][np.where(inside, ty, 0), np.where(inside, tx, 0)].astype(np.float64)
-        cb = np.minimum(c, 1.0)
-        with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(all="ignore"):  # zero, infinite and NaN normals of the synthetic rows
+        for b, d in enumerate(directions):
+            c = (n[:, 0] * d[0] + n[:, 1] * d[1]) + n[:, 2] * d[2]
+            m = matrices[b]
+            x, y, z = (((m[k, 0] * p[:, 0] + m[k, 1] * p[:, 1]) + m[k, 2] * p[:, 2]) + m[k, 3] for k in range(3))
+            offset = noise[(rows + shifts[b, 0]) % size, (cols + shifts[b, 1]) % size].astype(np.float64)
+            tx = np.floor(np.clip(x + radius * offset[:, 0], -1.0, res)).astype(np.int64)
+            ty = np.floor(np.clip(y + radius * offset[:, 1], -1.0, res)).astype(np.int64)
+            inside = (tx >= 0) & (tx < res) & (ty >= 0) & (ty < res)
+            stored = maps[b][np.where(inside, ty, 0), np.where(inside, tx, 0)].astype(np.float64)
+            cb = np.minimum(c, 1.0)
             tan = np.sqrt(1.0 - cb * cb) / cb
             bias = texel_size[b] * (bias_texels + (np.sqrt(2.0) / 2.0 + radius) * tan) / depth_range[b]
-        visible = np.where(inside & (z - bias > stored), 0.0, 1.0)
-        lit = c > 0.0
-        r, k = rows[lit], cols[lit]
-        for ch in range(3):
-            acc_rgb[r, k, ch] = acc_rgb[r, k, ch] + irradiance[b, ch] * c[lit] * visible[lit]
-        acc_w[r, k] = acc_w[r, k] + weight[b] * c[lit]
-        acc_v[r, k] = acc_v[r, k] + weight[b] * c[lit] * visible[lit]
+            visible = np.where(inside & (z - bias > stored), 0.0, 1.0)
+            lit = ~(c <= 0.0)  # a NaN c is looked up (docs/spec.md)
+            r, k = rows[lit], cols[lit]
+            for ch in range(3):
+                acc_rgb[r, k, ch] = acc_rgb[r, k, ch] + irradiance[b, ch] * c[lit] * visible[lit]
+            acc_w[r, k] = acc_w[r, k] + weight[b] * c[lit]
+            acc_v[r, k] = acc_v[r, k] + weight[b] * c[lit] * visible[lit]
     return acc_rgb, acc_w, acc_v
 
 
@@ -121,3 +125,47 @@ def test_the_light_loop_gives_the_spec_formula_bit_for_bit(grazing):
     want = _reference_sums(inputs, start)
     assert not np.array_equal(got[1], start[1])  # light was added
     assert all(a.tobytes() == b.tobytes() for a, b in zip(got, want))
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_synthetic_rows_give_the_spec_formula_bit_for_bit(seed):
+    """Rows whose segments face away from some lights and not others: normals coherent in
+    blocks of random widths around random axes, non-unit ones, a zero and an infinite one; rows
+    53-55 pixels wide with gaps, an empty row, a row of 17 covered pixels (a last segment of
+    one); three segments facing away from light 2 but for one NaN component each (a NaN c is
+    looked up: its sums become NaN, as the spec says)."""
+    from hybridocc.stages.shading import noise_shifts, noise_texture
+
+    rng = np.random.default_rng(seed)
+    h, w, n_l, res = 9, 53 + seed, 11, 8
+    directions = _unit(rng.normal(size=(n_l, 3)))
+    directions[0] = -directions[1]
+    covered = rng.random((h, w)) < rng.uniform(0.3, 1.0, (h, 1))
+    covered[5:8, :16] = True
+    covered[2] = False
+    covered[3, :17], covered[3, 17:] = True, False
+    axes = _unit(rng.normal(size=(h, 5, 3)))
+    block = (np.arange(w)[None, :] // rng.integers(6, 40, (h, 1))) % 5
+    normal = _unit(axes[np.arange(h)[:, None], block] + 0.15 * rng.normal(size=(h, w, 3)))
+    normal = (normal * rng.choice([1.0, 0.5, 3.0], (h, w, 1))).astype(np.float32)
+    normal[4, 5] = 0.0
+    normal[8, 9, 2] = np.inf
+    normal[5:8, :16] = (-directions[2]).astype(np.float32)
+    for k in range(3):
+        normal[5 + k, 7, k] = np.nan
+    position = rng.uniform(-1, 1, (h, w, 3)).astype(np.float32)
+    irradiance = rng.uniform(0.1, 1.0, (n_l, 3))
+    weight = irradiance @ np.array([0.2126, 0.7152, 0.0722])
+    matrices = rng.normal(size=(n_l, 3, 4)) * 3.0
+    matrices[:, :2, 3] += res / 2
+    maps = rng.uniform(-1, 1, (n_l, res, res)).astype(np.float32)
+    inputs = (position, normal, np.ascontiguousarray(covered), directions, irradiance, weight, matrices, maps,
+              noise_texture(), noise_shifts(n_l), 1.5, 1.0, rng.uniform(0.01, 0.1, n_l), rng.uniform(1, 3, n_l))
+    start = [rng.random((h, w, 3)), rng.random((h, w)), rng.random((h, w))]
+    start[1][0, :] = -0.0
+    for lights in (slice(None), slice(2, 3)):  # light 2 alone: the NaN pixels' segments face away from it
+        part = tuple(a[lights] if i in (3, 4, 5, 6, 7, 9, 12, 13) else a for i, a in enumerate(inputs))
+        got = _accumulate(part, 2, start)
+        want = _reference_sums(part, start)
+        assert all(a.tobytes() == b.tobytes() for a, b in zip(got, want))
+        assert np.isnan(got[1][5:8, 7]).all()
