@@ -84,11 +84,17 @@ SEGMENT = 16
 
 
 @ngjit
+def segment_count(n):
+    """How many segments n covered pixels make (the last one may be short)."""
+    return (n + SEGMENT - 1) // SEGMENT
+
+
+@ngjit
 def bound_segments(n, nx, ny, nz, bounds):
     """bounds (7, ceil(n / SEGMENT)) float64 of the n covered pixels' normals nx, ny, nz (n,):
     per segment the least and the greatest of each component, and 1 where every component is
     finite (0: the segment is always looked up; Numba's min and max would pass over a NaN)."""
-    for s in range((n + SEGMENT - 1) // SEGMENT):
+    for s in range(segment_count(n)):
         lo_x = lo_y = lo_z = np.inf
         hi_x = hi_y = hi_z = -np.inf
         finite = True
@@ -133,7 +139,7 @@ def facing_runs(n, away, runs):
     (n_bounds,) one light's row of :func:`face_away`): pixels runs[2 r] .. runs[2 r + 1] - 1
     for r below the count returned, neighbouring segments merged into one run."""
     count = np.int64(0)
-    for s in range((n + SEGMENT - 1) // SEGMENT):
+    for s in range(segment_count(n)):
         if away[s] != 0.0:
             continue
         start, stop = s * SEGMENT, min(n, s * SEGMENT + SEGMENT)
@@ -180,8 +186,9 @@ def look_up_row(runs, n_runs, px, py, pz, nx, ny, nz, noise_col, noise_row, size
             nc = nc - size if nc >= size else nc
             # clamped to [-1, R] before the conversion, which changes no texel index or outcome but
             # converts no out-of-range float (a huge noise radius) and no NaN (max(-1, NaN) is -1)
-            tx = np.int64(np.floor(min(max(-1.0, xs + noise_radius * np.float64(noise_row[np.uint64(2 * nc)])), res_f)))
-            ty = np.int64(np.floor(min(max(-1.0, ys + noise_radius * np.float64(noise_row[np.uint64(2 * nc + 1)])), res_f)))
+            ox, oy = np.float64(noise_row[np.uint64(2 * nc)]), np.float64(noise_row[np.uint64(2 * nc + 1)])
+            tx = np.int64(np.floor(min(max(-1.0, xs + noise_radius * ox), res_f)))
+            ty = np.int64(np.floor(min(max(-1.0, ys + noise_radius * oy), res_f)))
             inside = (tx >= 0) & (tx < res) & (ty >= 0) & (ty < res)  # outside the map: lit
             k = np.uint64(ty * res + tx) if inside else np.uint64(0)  # unsigned: no negative-index select
             # the test sits behind the occluder (paper, Fig. 1): a constant part, plus the depth a
@@ -222,7 +229,7 @@ def accumulate_lights(position, normal, covered, directions, irradiance, weight,
     height, width = covered.shape
     n_lights, res = maps.shape[0], maps.shape[1]
     size = noise.shape[0]
-    n_bounds_max = (width + SEGMENT - 1) // SEGMENT
+    n_bounds_max = segment_count(width)
     cols_of = np.empty((workers, width), np.int64)
     noise_cols_of = np.empty((workers, width), np.int64)
     columns_of = np.empty((workers, 11, width))  # allocated once: per row, threads queue for the allocator
@@ -248,15 +255,15 @@ def accumulate_lights(position, normal, covered, directions, irradiance, weight,
             if n == 0:
                 continue
             bound_segments(n, nx, ny, nz, bounds)
-            face_away((n + SEGMENT - 1) // SEGMENT, bounds, directions_t, away)
+            face_away(segment_count(n), bounds, directions_t, away)
             for b in range(n_lights):
                 n_runs = facing_runs(n, away[b], runs)
                 if n_runs == 0:
                     continue
                 look_up_row(runs, n_runs, px, py, pz, nx, ny, nz, noise_col,
-                            noise[(row + shifts[b, 0]) % size].reshape(-1), size, shifts[b, 1] % size, matrices[b], directions[b], irradiance[b], weight[b],
-                            maps[b].reshape(-1), res, noise_radius, bias_texels, texel_size[b], depth_range[b],
-                            acc_r, acc_g, acc_b, acc_w, acc_v)
+                            noise[(row + shifts[b, 0]) % size].reshape(-1), size, shifts[b, 1] % size, matrices[b],
+                            directions[b], irradiance[b], weight[b], maps[b].reshape(-1), res, noise_radius,
+                            bias_texels, texel_size[b], depth_range[b], acc_r, acc_g, acc_b, acc_w, acc_v)
             for j in range(n):
                 col = cols[j]
                 acc_rgb[row, col, 0], acc_rgb[row, col, 1], acc_rgb[row, col, 2] = acc_r[j], acc_g[j], acc_b[j]

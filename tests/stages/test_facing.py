@@ -1,17 +1,16 @@
 """The light loop skips segments of pixels that face away from a light: never one that holds a
 pixel with c = n.d > 0, and the sums are those of the spec's per-pixel formula, bit for bit."""
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-import pytest
+from test_global import _accumulate, _lookup_inputs
 
 from hybridocc.model.camera import Camera
 from hybridocc.model.lights import Lights, sample_probe
 from hybridocc.model.probe import uniform_probe
 from hybridocc.scenes import sphere_scene
 from hybridocc.stages import _shading_kernels as K
-
-from test_global import _accumulate, _lookup_inputs
 
 
 def _away(normals, directions):
