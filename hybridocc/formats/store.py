@@ -202,9 +202,10 @@ class Store:
                     (self.root / sub).mkdir(parents=True, exist_ok=True)
             except OSError as exc:
                 raise InputFileError(f"{self.root}: cannot create the store ({exc.strerror})") from None
-            if not marker.is_file():  # another process may have created it meanwhile
-                write_json(marker, {"format": STORE_FORMAT, "version": STORE_FORMAT_VERSION,
-                                    "id": secrets.token_hex(16), "created_utc": _now_utc()})
+            # the marker last, and only if no other process created it meanwhile: a store with a
+            # marker has its folders, and creators racing all read the one marker that won
+            write_json(marker, {"format": STORE_FORMAT, "version": STORE_FORMAT_VERSION,
+                                "id": secrets.token_hex(16), "created_utc": _now_utc()}, exclusive=True)
 
         meta = read_json(marker)
         if not isinstance(meta, dict) or meta.get("format") != STORE_FORMAT:

@@ -7,6 +7,7 @@ temporaries are written first and renamed only once every writer has succeeded; 
 all temporaries are removed and no final file of the set appears (docs/output_format.md).
 """
 import contextlib
+import errno
 import os
 import re
 import secrets
@@ -132,13 +133,37 @@ def check_destination(path):
         raise InputFileError(f"{path}: cannot write, directory {parent} does not exist")
 
 
-@contextlib.contextmanager
-def atomic_path(path):
-    """Yield a fresh temporary sibling path of ``path``; rename it onto ``path`` on success.
+def _publish(tmp, path, exclusive):
+    """Put the finished temporary ``tmp`` at ``path``; whether it is this call's file there.
 
-    The body must create and write the temporary file.  It is fsync'ed before the rename.  If
-    the body raises, the temporary is removed and ``path`` is left as it was; OS errors become
-    InputFileError naming ``path``.
+    ``os.replace`` (the last writer wins), or, exclusive, a hard link, which fails where
+    ``path`` exists: of writers racing to create the same file exactly one succeeds, and every
+    other sees the winner's complete file.  On a file system without hard links the exclusive
+    write falls back to ``os.replace`` (and the race to the last writer)."""
+    if exclusive:
+        try:
+            os.link(tmp, path)
+        except FileExistsError:
+            return False
+        except OSError as exc:
+            if exc.errno not in (errno.EPERM, errno.EOPNOTSUPP, errno.ENOTSUP, errno.ENOSYS, errno.EMLINK):
+                raise
+        else:
+            return True
+    os.replace(tmp, path)
+    return True
+
+
+@contextlib.contextmanager
+def atomic_path(path, *, exclusive=False, outcome=None):
+    """Yield a fresh temporary sibling path of ``path``; put it at ``path`` on success.
+
+    The body must create and write the temporary file.  It is fsync'ed, then renamed onto
+    ``path`` or, ``exclusive``, linked there only if ``path`` does not exist yet
+    (:func:`_publish`; the temporary is removed either way).  ``outcome``, a list, receives
+    whether this block's file is the one at ``path`` (False only when ``exclusive`` found a file
+    there, which is left as it was).  If the body raises, the temporary is removed and ``path``
+    is left as it was; OS errors become InputFileError naming ``path``.
     """
     path = os.fspath(path)
     check_destination(path)
@@ -147,19 +172,26 @@ def atomic_path(path):
     try:
         yield tmp
         _fsync_file(tmp)
-        os.replace(tmp, path)
+        published = _publish(tmp, path, exclusive)
     except BaseException as exc:
-        _remove_quietly(tmp)
         if isinstance(exc, OSError):
             raise InputFileError(f"{path}: cannot write ({exc})") from exc
         raise
+    finally:
+        _remove_quietly(tmp)  # already gone after a rename; a link leaves it behind
     fsync_dir(os.path.dirname(os.path.abspath(path)))
+    if outcome is not None:
+        outcome.append(published)
 
 
-def write_bytes_atomic(path, data):
-    with atomic_path(path) as tmp:
+def write_bytes_atomic(path, data, *, exclusive=False):
+    """Write ``data`` to ``path`` atomically (:func:`atomic_path`); whether they are there
+    (False only when ``exclusive`` and ``path`` existed: the file there is left as it was)."""
+    outcome = []
+    with atomic_path(path, exclusive=exclusive, outcome=outcome) as tmp:
         with open(tmp, "xb") as handle:
             handle.write(data)
+    return outcome[0]
 
 
 _PLAIN_NAME = re.compile(r"[^./\\\x00][^/\\\x00]*")

@@ -62,23 +62,26 @@ def json_default(value):
     raise TypeError(f"object of type {type(value).__name__} is not JSON serializable")
 
 
-def write_json(path, obj):
+def write_json(path, obj, *, exclusive=False):
     """Write ``obj`` as UTF-8 JSON: sorted keys, indent 2, trailing newline, atomically.
 
     NumPy scalars and arrays are converted to Python numbers and lists.  NaN and Inf are
-    refused (strict JSON).
+    refused (strict JSON).  Returns whether the file at ``path`` is this call's: always, unless
+    ``exclusive``, which leaves a file already at ``path`` as it was (and returns False), so
+    that of writers racing to create it exactly one succeeds.
 
     Parameters
     ----------
     path : str or os.PathLike
     obj : JSON-serialisable object
+    exclusive : bool
     """
     try:
         text = json.dumps(obj, sort_keys=True, indent=2, ensure_ascii=False, allow_nan=False,
                           default=json_default)
     except (TypeError, ValueError) as exc:
         raise ParameterError(f"cannot write {os.fspath(path)} as JSON: {exc}") from exc
-    write_bytes_atomic(path, (text + "\n").encode("utf-8"))
+    return write_bytes_atomic(path, (text + "\n").encode("utf-8"), exclusive=exclusive)
 
 
 def _refuse_constant(name):

@@ -147,6 +147,28 @@ def test_stale_staging_of_dead_processes_is_removed(tmp_path):
     assert not stale.exists() and alive.exists()
 
 
+def test_creators_racing_for_a_new_store_all_get_its_one_id(tmp_path):
+    """Eight threads create the same new store at once (five times): every one ends with the id
+    of the one marker on disk, and nothing but the store's own files is left."""
+    import threading
+
+    from hybridocc.io import read_json
+
+    def create(root, barrier, ids):
+        barrier.wait()
+        ids.append(Store(root, create=True).id)
+
+    for attempt in range(5):
+        root, barrier, ids = tmp_path / f"new{attempt}", threading.Barrier(8), []
+        threads = [threading.Thread(target=create, args=(root, barrier, ids)) for _ in range(8)]
+        for thread in threads:
+            thread.start()
+        for thread in threads:
+            thread.join()
+        assert ids == [read_json(root / "store.json")["id"]] * 8
+        assert sorted(os.listdir(root)) == ["entries", "staging", "store.json"]
+
+
 def test_compare_takes_store_entries(store, capsys):
     key = store.find(scene="sphere", lights=2)[0]["key"]
     assert main(["compare", f"{store.root}#{key[:12]}", f"{store.root}#scene=sphere,lights=2", "--layer", "all"]) == 0

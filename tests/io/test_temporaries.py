@@ -53,3 +53,30 @@ def test_temporary_names_are_not_doubled(tmp_path, monkeypatch):
     with atomic_output_dir(tmp_path) as staging:
         write_exr(staging.path("buffers.exr"), {"a": np.zeros((2, 2), np.float32)})
     assert seen and all(name.count(".tmp-") == 1 and name.startswith(".buffers.exr.tmp-") for name in seen), seen
+
+
+def test_an_exclusive_write_keeps_the_file_already_there(tmp_path):
+    from hybridocc.io.atomic import write_bytes_atomic
+
+    path = tmp_path / "marker"
+    assert write_bytes_atomic(path, b"first", exclusive=True) is True
+    assert write_bytes_atomic(path, b"second", exclusive=True) is False
+    assert path.read_bytes() == b"first"
+    assert write_bytes_atomic(path, b"third") is True  # not exclusive: replaced
+    assert path.read_bytes() == b"third"
+    assert sorted(os.listdir(tmp_path)) == ["marker"]  # no temporary left by either outcome
+
+
+def test_without_hard_links_an_exclusive_write_falls_back_to_a_rename(tmp_path, monkeypatch):
+    import errno
+
+    from hybridocc.io.atomic import write_bytes_atomic
+
+    def no_links(src, dst):
+        raise OSError(errno.EPERM, "hard links not supported")
+
+    monkeypatch.setattr(os, "link", no_links)
+    path = tmp_path / "marker"
+    assert write_bytes_atomic(path, b"data", exclusive=True) is True
+    assert path.read_bytes() == b"data"
+    assert sorted(os.listdir(tmp_path)) == ["marker"]
