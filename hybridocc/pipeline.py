@@ -224,19 +224,26 @@ def resolve_probe(probe, layout="auto", rotation=0.0):
     return resolved, info
 
 
-def resolve_lights(probe, light_list, n_lights, layout="auto", *, sample=True, rotation=0.0):
+def resolve_lights(probe, light_list, n_lights, layout="auto", *, sample=True, rotation=0.0, background=False):
     """``(probe, lights, description)``: the one rule for where a render's lights come from.
 
     An explicit ``light_list`` (a :class:`Lights`) is used as it is, and the probe is not read
-    (returned as None); otherwise the probe is resolved (:func:`resolve_probe`) and, when
-    ``sample`` is true, sampled into ``n_lights`` lights (``sample=False`` -- the truth's level
-    "probe" -- returns the probe and lights None).  ``rotation`` turns the probe (degrees
-    about +Y) before it is sampled.
+    (returned as None) -- unless a ``background`` layer is asked for: then the probe is still
+    resolved and turned, only to be shown (its description under ``background_probe``), and
+    it must be given (None: ParameterError, nothing to show).  Otherwise the probe is resolved
+    (:func:`resolve_probe`) and, when ``sample`` is true, sampled into ``n_lights`` lights
+    (``sample=False`` -- the truth's level "probe" -- returns the probe and lights None).
+    ``rotation`` turns the probe (degrees about +Y) before it is sampled or shown.
     """
     if light_list is not None and sample:
         if not isinstance(light_list, Lights):
             raise ParameterError(f"light_list must be a hybridocc.Lights, got {type(light_list).__name__}")
-        return None, light_list, {"source": "explicit light list"}
+        if not background:
+            return None, light_list, {"source": "explicit light list"}
+        if probe is None:
+            raise ParameterError("background needs a probe to show; with an explicit light list, give the probe too")
+        shown, info = resolve_probe(probe, layout, rotation)
+        return shown, light_list, {"source": "explicit light list", "background_probe": info}
     probe, info = resolve_probe(probe, layout, rotation)
     return probe, (sample_probe(probe, n_lights) if sample else None), info
 
@@ -307,7 +314,8 @@ def render(scene="default", probe=None, *, settings=None, camera=None, light_lis
         A :class:`Scene`, a built-in scene name (``default``, ``sphere``, ``plane``) or a mesh file.
     probe : Probe, str or None
         The light probe, an EXR, RGBE (.hdr, .pic) or PFM path, or None for the built-in default
-        probe, turned by ``settings.probe_rotation``.  Ignored when ``light_list`` is given.
+        probe, turned by ``settings.probe_rotation``.  When ``light_list`` is given it is not
+        sampled, only shown by a ``background`` layer (which then needs it).
     settings : RenderSettings, optional; keyword ``overrides`` replace its fields.
     camera : Camera or CameraSpec, optional; default frames the scene's bounding box at the
         settings' size.  A Camera's size must match width/height unless those are left at
@@ -333,9 +341,7 @@ def render(scene="default", probe=None, *, settings=None, camera=None, light_lis
                             "are available; lower the image size, shadow resolution or shadow batch size")
     lap("load")
     probe, lights, inputs["probe"] = resolve_lights(probe, light_list, settings.lights, probe_layout,
-                                                    rotation=settings.probe_rotation)
-    if settings.background and probe is None:
-        raise ParameterError("background needs a probe to show; it cannot come from an explicit light list")
+                                                    rotation=settings.probe_rotation, background=settings.background)
     lap("lights")
 
     gbuffer = rasterize(scene, view, fill_rule=settings.fill_rule)

@@ -7,7 +7,7 @@ from ..io import file_digest
 from ..model.camera import Camera, frame_bounds
 from ..model.camera_spec import CameraSpec
 from ..model.scene import DEFAULT_CREASE_ANGLE, load_scene
-from ..pipeline import RenderSettings, apply_overrides, render, resolve_camera, resolve_lights
+from ..pipeline import RenderSettings, apply_overrides, render, resolve_camera, resolve_lights, resolve_probe
 from .builtin import get_animation
 from .sequences import SEQUENCE_CREASE_ANGLE
 from .model import Animation, _diagonal
@@ -59,7 +59,8 @@ def iter_render_animation(animation, probe=None, *, frames=None, settings=None, 
         An Animation, or anything :func:`get_animation` takes.
     probe : Probe, str or None
         The light probe (None: the built-in default), sampled once into
-        ``settings.lights`` lights.  Ignored when ``light_list`` is given.
+        ``settings.lights`` lights and, with ``settings.background``, shown behind every frame.
+        With ``light_list`` it is not sampled, only shown (a background then needs it).
     frames : int, sequence of int or None, keyword-only
         See :meth:`Animation.frame_indices`.
     settings : RenderSettings, keyword-only; keyword ``overrides`` replace its fields.
@@ -90,7 +91,9 @@ def iter_render_animation(animation, probe=None, *, frames=None, settings=None, 
         raise ParameterError("progress must be callable or None")
     # the only per-animation precomputation: the probe sampled into lights, once
     _, lights, probe_info = resolve_lights(probe, light_list, settings.lights, probe_layout,
-                                           rotation=settings.probe_rotation)
+                                           rotation=settings.probe_rotation, background=settings.background)
+    if settings.background:  # shown by every frame: resolved once, unturned (each render turns it)
+        probe = resolve_probe(probe, probe_layout)[0]
     sources = getattr(animation, "sources", None)
     if sources is not None:  # mesh files: loaded smooth (SEQUENCE_CREASE_ANGLE), as the settings record
         if settings.crease_angle not in (DEFAULT_CREASE_ANGLE, SEQUENCE_CREASE_ANGLE):
@@ -110,7 +113,8 @@ def iter_render_animation(animation, probe=None, *, frames=None, settings=None, 
             clock = time.perf_counter()
             scene = animation.frame(k)
             pose_s = time.perf_counter() - clock
-            result = render(scene, light_list=lights, camera=camera, settings=settings, progress=progress)
+            result = render(scene, probe if settings.background else None, light_list=lights, camera=camera,
+                            settings=settings, progress=progress)
             result.timings = {"pose": pose_s, **result.timings}
             result.inputs["probe"] = dict(probe_info)
             info = {"name": animation.name, "source": getattr(animation, "source", None), "frame": k,

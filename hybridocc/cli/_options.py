@@ -97,7 +97,7 @@ def add_render_options(parser, *, default_out="out/render"):
 
 
 def add_picture_options(parser, *, background=True):
-    """--exposure (render, export, truth) and --background (render, export)."""
+    """--exposure (render, export, truth, animate) and --background (render, export, animate)."""
     parser.add_argument("--exposure", default="0", metavar="EV",
                         help="exposure of final.png in EV: the radiance x 2^EV, clipped, sRGB-encoded, as Mitsuba's "
                              "film shows it; 'auto' = median luminance to 0.18 with an extended Reinhard curve "

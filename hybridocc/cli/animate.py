@@ -7,7 +7,8 @@ from ..animation.model import _check_fps
 from ..formats.animation import ANIMATION_MANIFEST_NAME, PREVIEW_NAME, PREVIEWS, _check_out_dir, write_animation
 from ..io import check_output_dir
 from ._commands import COMMANDS
-from ._options import add_settings_options, camera_from_args, default_out, settings_from_args
+from ._options import (add_picture_options, add_settings_options, camera_from_args, default_out, exposure_from_args,
+                       settings_from_args)
 from ._progress import compile_note, progress_bar
 
 
@@ -30,6 +31,7 @@ def add_parser(subparsers):
     parser.add_argument("--preview", default="gif", choices=PREVIEWS,
                         help="animated preview of the tone-mapped frames (default: %(default)s)")
     add_settings_options(parser, default_out=default_out("animate"))
+    add_picture_options(parser)
     return parser
 
 
@@ -39,7 +41,7 @@ def run(args):
     Raises HybridoccError for bad input (the CLI's ``main`` prints it and exits 2); every
     input is checked and the first frame rendered before anything is written.
     """
-    settings, camera = settings_from_args(args), camera_from_args(args)
+    settings, camera, exposure = settings_from_args(args), camera_from_args(args), exposure_from_args(args)
     fps = _check_fps(args.fps)
     out_dir = check_output_dir(_check_out_dir(args.out))
     animation = get_animation(args.scene, fps=fps)
@@ -50,7 +52,7 @@ def run(args):
     try:
         results = iter_render_animation(animation, args.probe, frames=frames, settings=settings, camera=camera,
                                         probe_layout=args.probe_layout, progress=progress)
-        manifest = write_animation(results, out_dir, preview=args.preview, fps=fps)
+        manifest = write_animation(results, out_dir, preview=args.preview, fps=fps, exposure=exposure)
     finally:
         close()
     if not args.quiet:

@@ -10,11 +10,12 @@ from PIL import Image
 from .._validate import check_optional_real
 from ..animation.model import DEFAULT_FPS, _check_fps
 from ..errors import InputFileError, ParameterError
-from ..io import atomic_output_dir, auto_exposure, buffer_digest, tonemap_srgb, write_json
+from ..io import (DEFAULT_EXPOSURE_EV, atomic_output_dir, auto_exposure, buffer_digest, preview_description,
+                  tonemap_srgb, write_json)
 from ..pipeline import OUTPUT_FORMAT_VERSION
 from .manifest import (ANIMATION_MANIFEST_NAME, FRAME_DIR_FORMAT, PREVIEW_NAME, claim_folder, library_versions,
                        lights_manifest)
-from .render import write_render
+from .render import preview_image, preview_radiance, write_render
 
 __all__ = ["FRAME_DIR_FORMAT", "PREVIEW_NAME", "ANIMATION_MANIFEST_NAME", "PREVIEWS", "MAX_PREVIEW_FRAMES",
            "preview_step", "write_animation"]
@@ -39,13 +40,13 @@ def _check_out_dir(out_dir):
     return out_dir
 
 
-def write_animation(results, out_dir, *, preview="gif", fps=None, exposure=None):
+def write_animation(results, out_dir, *, preview="gif", fps=None, exposure=DEFAULT_EXPOSURE_EV):
     """Write rendered frames as they come, then the preview and the animation manifest.
 
     For each RenderResult (in order) ``out_dir/frame_KKKK/`` gets ``buffers.exr``,
     ``final.png`` and ``manifest.json`` by :func:`hybridocc.formats.render.write_render` -- the
-    same files ``hybridocc render`` writes, all or nothing per frame, ``final.png``
-    auto-exposed per frame.  After the last frame ``preview.gif`` (if asked for) and
+    same files ``hybridocc render`` writes, all or nothing per frame, ``final.png`` at
+    ``exposure``.  After the last frame ``preview.gif`` (if asked for) and
     ``animation.json`` appear together.  ``KKKK`` is the frame index, from
     ``inputs["animation"]["frame"]`` (else the position), 4 digits or more.  Existing
     files of other frames in ``out_dir`` are left alone; ``animation.json`` lists this run's.
@@ -57,11 +58,16 @@ def write_animation(results, out_dir, *, preview="gif", fps=None, exposure=None)
     out_dir : str or os.PathLike
         Created if missing.
     preview : {"gif", "none"}, keyword-only
-        ``gif``: an endlessly looping GIF (Pillow) of the tone-mapped finals, all
-        with ONE exposure so frames compare; GIF delays are whole centiseconds.
+        ``gif``: an endlessly looping GIF (Pillow) of the frames' previews, all with ONE
+        exposure so frames compare; GIF delays are whole centiseconds.
     fps : float, keyword-only; default: the results' ``inputs["animation"]["fps"]``, else 24
-    exposure : float, keyword-only; the preview's exposure, default the first frame's
-        :func:`hybridocc.io.auto_exposure`.
+    exposure : float or None, keyword-only
+        EV of every frame's ``final.png`` and of the GIF, in [-64, 64]
+        (:func:`hybridocc.io.preview_srgb`, as :func:`~hybridocc.formats.render.write_render`
+        and ``hybridocc render --exposure``; default 0): the GIF's frames are then the
+        ``final.png`` images.  None: each ``final.png`` auto-exposed on its own, and the GIF
+        tone-mapped (:func:`hybridocc.io.tonemap_srgb`) with the first frame's
+        :func:`hybridocc.io.auto_exposure` for every frame.
 
     Returns
     -------
@@ -80,7 +86,8 @@ def write_animation(results, out_dir, *, preview="gif", fps=None, exposure=None)
     preview = None if preview in (None, "none") else preview
     if fps is not None:
         fps = _check_fps(fps)
-    exposure = check_optional_real("exposure", exposure, 0.0, lo_open=True)
+    exposure = check_optional_real("exposure", exposure, -64.0, 64.0)
+    scale = None  # the GIF's one scale of an automatic exposure
     out_dir = _check_out_dir(out_dir)
     entries, previews, first = [], _PreviewSpool(), None
     used = set()
@@ -94,13 +101,14 @@ def write_animation(results, out_dir, *, preview="gif", fps=None, exposure=None)
         if first is None:
             first = (result, fps if fps is not None else float(info.get("fps", DEFAULT_FPS)))
             if exposure is None:
-                exposure = auto_exposure(result.buffers["final"])
+                scale = auto_exposure(preview_radiance(result))
         elif result.buffers["final"].shape != first[0].buffers["final"].shape:
             raise ParameterError(f"frame {k} is {result.buffers['final'].shape[:2]} pixels but the first frame is "
                                  f"{first[0].buffers['final'].shape[:2]}")
-        manifest = write_render(result, os.path.join(out_dir, directory))
+        manifest = write_render(result, os.path.join(out_dir, directory), exposure=exposure)
         if preview:
-            previews.append(tonemap_srgb(result.buffers["final"], exposure=exposure))
+            previews.append(preview_image(result, exposure) if scale is None
+                            else tonemap_srgb(preview_radiance(result), exposure=scale))
         entries.append({"frame": k, "time_s": info.get("time_s"), "dir": directory,
                         "final_sha256": buffer_digest(result.buffers["final"]),
                         "frame_s": round(_frame_seconds(result.timings), 6),
@@ -121,7 +129,9 @@ def write_animation(results, out_dir, *, preview="gif", fps=None, exposure=None)
         "camera": camera.to_dict(),
         "lights": lights_manifest(result.lights),
         "preview": None if not preview else {
-            "file": PREVIEW_NAME, "exposure": float(exposure), "frame_step": preview_step(len(entries)),
+            "file": PREVIEW_NAME, **preview_description(exposure),
+            **({} if scale is None else {"exposure_scale": float(scale)}),
+            "frame_step": preview_step(len(entries)),
             "frame_duration_ms": _gif_delay_ms(fps / preview_step(len(entries)))},
         "frames": entries,
         "timings_s": {"frame_mean": round(float(np.mean(frame_times)), 6), "frame_min": min(frame_times),

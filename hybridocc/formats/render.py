@@ -22,13 +22,19 @@ def result_layers(result):
     return LAYERS + tuple(name for name in OPTIONAL_LAYERS if name in result.buffers)
 
 
-def preview_image(result, exposure=DEFAULT_EXPOSURE_EV):
-    """The uint8 preview of a result: :func:`~hybridocc.io.preview_srgb` of ``final``, plus the
-    ``background`` layer where the result has one (0 wherever a triangle is seen)."""
+def preview_radiance(result):
+    """What a result's preview shows, (H, W, 3) float32: ``final``, plus the ``background``
+    layer where the result has one (0 wherever a triangle is seen)."""
     final = result.buffers["final"]
     if "background" in result.buffers:
         final = final + result.buffers["background"]
-    return preview_srgb(final, exposure)
+    return final
+
+
+def preview_image(result, exposure=DEFAULT_EXPOSURE_EV):
+    """The uint8 preview of a result: :func:`~hybridocc.io.preview_srgb` of
+    :func:`preview_radiance`."""
+    return preview_srgb(preview_radiance(result), exposure)
 
 
 def write_render(result, out_dir, *, png=True, exposure=DEFAULT_EXPOSURE_EV):

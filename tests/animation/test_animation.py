@@ -61,6 +61,29 @@ def test_frame_k_is_bit_identical_to_a_standalone_render_of_pose_k(flag_frames):
     assert results[0].settings.ssao_radius == pytest.approx(radius, rel=1e-12)
 
 
+def test_a_frame_with_its_background_is_a_standalone_render_of_its_pose_with_the_probe_shown():
+    """The background comes from the probe the lights were sampled from, turned once (a double
+    turn would show another part of the sky)."""
+    settings = replace(SMALL, background=True, probe_rotation=30.0)
+    flag = BUILTIN_ANIMATIONS["flag"]()
+    texel = np.arange(1, 16 * 32 + 1, dtype=np.float32).reshape(16, 32) / 512  # every texel its own value
+    probe = ho.Probe(np.repeat(texel[..., None], 3, axis=2))
+    (result,) = anim.render_animation(flag, probe, frames=[5], settings=settings)
+    alone = ho.render(BUILTIN_ANIMATIONS["flag"]().frame(5), probe, camera=result.camera, settings=result.settings)
+    assert same_bits(result, alone)
+    assert result["background"].tobytes() == alone["background"].tobytes()
+    seen = result["triangle_id"] >= 0
+    assert seen.any() and (~seen).any()
+    assert np.all(result["background"][seen] == 0) and np.all(result["background"][~seen].sum(axis=-1) > 0)
+    assert result.inputs["probe"]["rotation_deg"] == 30.0
+    with pytest.raises(ParameterError, match="background needs a probe"):
+        anim.iter_render_animation(flag, frames=[0], settings=settings, light_list=result.lights)
+    # with the user's lights and the probe to show, the same frame
+    (given,) = anim.render_animation(flag, probe, frames=[5], settings=result.settings, light_list=result.lights,
+                                     camera=result.camera)
+    assert same_bits(given, result) and given["background"].tobytes() == result["background"].tobytes()
+
+
 def test_frames_carry_no_state_so_order_and_subset_do_not_matter(flag_frames):
     flag, results = flag_frames
     settings = results[0].settings  # ssao_radius resolved
@@ -266,6 +289,52 @@ def test_animate_writes_every_frame_the_gif_and_the_manifest(tmp_path):
 
     gif = iio.imread(out / "preview.gif", index=None)
     assert gif.shape == (3, 48, 64, 3)
+
+
+def srgb8(x):
+    """The sRGB OETF (IEC 61966-2-1) of linear values in [0, 1], to 8 bits."""
+    x = np.asarray(x, np.float64)
+    return np.round(255 * np.where(x <= 0.0031308, 12.92 * x, 1.055 * x ** (1 / 2.4) - 0.055))
+
+
+def test_animate_exposure_and_background_reach_every_frame_and_the_gif(tmp_path):
+    import imageio.v3 as iio
+
+    out = tmp_path / "shown"
+    assert animate_main(["animate", "flag", *SMALL_ARGS, "--frames", "2", "--background", "--exposure", "1.5",
+                         "--out", str(out)]) == 0
+    manifest = json.loads((out / "animation.json").read_text())
+    assert manifest["preview"]["operator"] == "clamp-srgb" and manifest["preview"]["exposure_ev"] == 1.5
+    gif = iio.imread(out / "preview.gif", index=None)
+    for k, entry in enumerate(manifest["frames"]):
+        frame_dir = out / entry["dir"]
+        layers = read_exr(frame_dir / "buffers.exr")
+        seen = layers["triangle_id"] >= 0
+        assert (~seen).any() and np.all(layers["background"][seen] == 0)
+        png = iio.imread(frame_dir / "final.png").astype(int)
+        # Mitsuba's film at +1.5 EV: radiance x 2^1.5, clipped, sRGB-encoded; the sky shows in it
+        radiance = layers["final"] + layers["background"]
+        assert np.abs(png - srgb8(np.clip(radiance * 2 ** 1.5, 0, 1))).max() <= 1
+        assert png[~seen].mean() > 20
+        assert json.loads((frame_dir / "manifest.json").read_text())["preview"] == {
+            "operator": "clamp-srgb", "exposure_ev": 1.5}
+        # the GIF shows the same images, up to its 256-colour palette
+        assert np.abs(gif[k].astype(int) - png).mean() < 3
+
+    auto = tmp_path / "auto"
+    assert animate_main(["animate", "flag", *SMALL_ARGS, "--frames", "2", "--exposure", "auto",
+                         "--out", str(auto)]) == 0
+    manifest = json.loads((auto / "animation.json").read_text())
+    final = read_exr(auto / "frame_0000" / "buffers.exr")["final"].astype(np.float64)
+    luminance = final @ np.array([0.2126, 0.7152, 0.0722])
+    positive = np.sort(luminance[luminance > 0])
+    assert manifest["preview"]["operator"] == "auto-reinhard"
+    # ONE scale for the GIF: the first frame's median luminance to 0.18
+    assert manifest["preview"]["exposure_scale"] == pytest.approx(0.18 / positive[(positive.size - 1) // 2],
+                                                                  rel=1e-12)
+    for entry in manifest["frames"]:
+        assert json.loads((auto / entry["dir"] / "manifest.json").read_text())["preview"]["operator"] == \
+            "auto-reinhard"
 
 
 @pytest.mark.parametrize("scenes, options, message", [

@@ -66,6 +66,13 @@ def test_background_layer_shows_the_probe_and_keeps_every_other_bit(rotation, co
     assert background[16, 16].tolist() == [8 * 32 + column] * 3
     with pytest.raises(ParameterError, match="background needs a probe"):
         ho.render("plane", light_list=plain.lights, background=True, **SMALL)
+    # explicit lights and the probe to show: the same bits, the probe turned once
+    given = ho.render("plane", probe, light_list=plain.lights, camera=cam, probe_rotation=rotation, background=True,
+                      **SMALL)
+    for name in (*LAYERS, "background"):
+        assert given[name].tobytes() == shown[name].tobytes(), name
+    assert given.inputs["probe"]["source"] == "explicit light list"
+    assert given.inputs["probe"]["background_probe"]["rotation_deg"] == rotation
 
 
 def test_background_is_written_as_its_own_layer_and_in_the_preview(tmp_path):
