@@ -12,7 +12,7 @@ Conventions (docs/probe_and_lights.md):
 * every texel of non-zero solid angle belongs to the light with the largest dot product
   ``tx*lx + ty*ly + tz*lz`` (float64, left to right); ties go to the lowest light index;
 * so the lights' irradiances sum to :func:`hybridocc.model.probe.probe_integral` within float64
-  rounding (both are compensated sums in texel order, see ``_binned_integrals``).
+  rounding (both are compensated sums in texel order, see ``probe.binned_integrals``).
 
 Between 1 and ``MAX_LIGHTS`` = 4096 lights.
 """
@@ -26,7 +26,7 @@ from .. import _setup_math as smath
 from .._validate import check_int
 from ..errors import ParameterError
 from . import _lights_kernels as _k
-from .probe import binned_integrals, check_probe, texel_directions, texel_solid_angles
+from .probe import BinnedSums, binned_integrals, check_probe, texel_directions, texel_solid_angles
 
 MAX_LIGHTS = 4096
 #: tolerance on |direction| - 1
@@ -207,15 +207,31 @@ def texel_owners(probe, directions):
         the lowest index), or -1 for texels of zero solid angle (outside an angular map's disc).
     """
     check_probe(probe)
-    return _owners(probe, _check_directions(directions), texel_solid_angles(probe).ravel()).reshape(probe.shape)
-
-
-def _owners(probe, lights, omega):
-    """(H*W,) int64 owners (row-major), -1 where ``omega`` is 0."""
-    keep = np.flatnonzero(omega > 0.0)
-    owner = np.full(omega.size, -1, np.int64)
-    owner[keep] = _nearest_light(texel_directions(probe).reshape(-1, 3)[keep], lights)
+    owner = np.empty(probe.shape, np.int64)
+    for start, stop, _, band in owner_bands(probe, _check_directions(directions)):
+        owner[start:stop] = band.reshape(stop - start, -1)
     return owner
+
+
+#: the probe's texels are assigned to lights a band of rows at a time, about this many texels
+#: per band, so that the texel directions of a large probe never exist all at once (each band's
+#: directions, 24 bytes a texel, stay in the cache; a 8192 x 4096 probe's would be 768 MiB)
+OWNER_BAND_TEXELS = 1 << 16
+
+
+def owner_bands(probe, lights):
+    """``(start, stop, omega, owner)`` for each band of rows start .. stop-1 of the probe (about
+    OWNER_BAND_TEXELS texels), in order: the texels' solid angles (float64) and owners (int64,
+    -1 where omega is 0), row-major, the same values as those rows of :func:`texel_owners` and
+    ``texel_solid_angles`` whatever the band size."""
+    rows = max(1, OWNER_BAND_TEXELS // probe.width)
+    for start in range(0, probe.height, rows):
+        stop = min(probe.height, start + rows)
+        omega = texel_solid_angles(probe, rows=(start, stop)).ravel()
+        keep = np.flatnonzero(omega > 0.0)
+        owner = np.full(omega.size, -1, np.int64)
+        owner[keep] = _nearest_light(texel_directions(probe, rows=(start, stop)).reshape(-1, 3)[keep], lights)
+        yield start, stop, omega, owner
 
 
 #: :func:`sample_probe` keeps the texel owners of this many probe geometries (layout, size,
@@ -227,25 +243,27 @@ _owner_cache = OrderedDict()
 _owner_lock = threading.Lock()
 
 
-def _probe_owners(probe, n):
+def _cached_owners(probe, n):
     """(solid angles, owners) of every texel (row-major) for n Fibonacci lights, from the cache
-    when a probe of the same geometry was sampled into n lights before.  Never handed out (a
-    caller could write into them); left writeable, because a read-only array is another Numba
-    type and would compile the binning kernel a second time."""
+    when a probe of the same geometry was sampled into n lights before, else computed and kept;
+    None for a probe of more than OWNER_CACHE_TEXELS texels.  Never handed out (a caller could
+    write into them); left writeable, because a read-only array is another Numba type and would
+    compile the binning kernel a second time."""
+    if probe.height * probe.width > OWNER_CACHE_TEXELS:
+        return None
     key = (probe.layout, probe.height, probe.width, probe.rotation, n)
     with _owner_lock:
         hit = _owner_cache.get(key)
         if hit is not None:
             _owner_cache.move_to_end(key)
             return hit
-    omega = texel_solid_angles(probe).ravel()
-    owner = _owners(probe, fibonacci_directions(n), omega)
-    if omega.size <= OWNER_CACHE_TEXELS:
-        with _owner_lock:
-            _owner_cache[key] = (omega, owner)
-            while len(_owner_cache) > OWNER_CACHE_ENTRIES:
-                _owner_cache.popitem(last=False)
-    return omega, owner
+    bands = list(owner_bands(probe, fibonacci_directions(n)))
+    kept = (np.concatenate([band[2] for band in bands]), np.concatenate([band[3] for band in bands]))
+    with _owner_lock:
+        _owner_cache[key] = kept
+        while len(_owner_cache) > OWNER_CACHE_ENTRIES:
+            _owner_cache.popitem(last=False)
+    return kept
 
 
 def sample_probe(probe, n):
@@ -279,8 +297,14 @@ def sample_probe(probe, n):
     """
     check_probe(probe)
     n = _check_count(n)
-    omega, owner = _probe_owners(probe, n)  # the geometry's part, kept for the next frame
-    irradiance = binned_integrals(owner, probe.radiance.reshape(-1, 3), omega, n)
+    kept = _cached_owners(probe, n)  # the geometry's part, kept for the next frame
+    if kept is not None:
+        irradiance = binned_integrals(kept[1], probe.radiance.reshape(-1, 3), kept[0], n)
+    else:  # a large probe: band by band, the same texels in the same order
+        sums = BinnedSums(n)
+        for start, stop, omega, owner in owner_bands(probe, fibonacci_directions(n)):
+            sums.add(owner, probe.radiance[start:stop].reshape(-1, 3), omega)
+        irradiance = sums.result()
     return Lights(fibonacci_directions(n), irradiance)
 
 

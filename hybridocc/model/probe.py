@@ -38,6 +38,7 @@ when directions or solid angles are built (and once when the default probe is bu
 :func:`lookup` uses NumPy's arctan2); every later step only adds and multiplies,
 and sums run in a fixed order (:func:`probe_integral`).
 """
+import operator
 import os
 from dataclasses import dataclass
 from functools import lru_cache
@@ -193,42 +194,57 @@ def rotate_y(directions, degrees):
     return out
 
 
-def _latlong_angles(height, width, rotation=0.0):
-    """(theta of row centres (H,), phi of column centres (W,)), float64."""
-    theta = np.pi * ((np.arange(height, dtype=np.float64) + 0.5) / height)
+def _latlong_angles(height, width, rotation=0.0, rows=None):
+    """(theta of the row centres (H,) -- of rows start .. stop-1 where ``rows`` = (start, stop)
+    -- and phi of the column centres (W,)), float64."""
+    start, stop = (0, height) if rows is None else rows
+    theta = np.pi * ((np.arange(start, stop, dtype=np.float64) + 0.5) / height)
     return theta, latlong_column_phi(width, rotation)
 
 
-def _latlong_directions(height, width, rotation=0.0):
-    theta, phi = _latlong_angles(height, width, rotation)
+@lru_cache(maxsize=8)
+def _latlong_column_trig(width, rotation):
+    """(sin phi, cos phi) of the column centres, read-only: computed once per width and
+    rotation (element by element through libm, W calls each), not once per band of rows."""
+    phi = latlong_column_phi(width, rotation)
+    sin_p, cos_p = smath.sin(phi), smath.cos(phi)
+    sin_p.flags.writeable = cos_p.flags.writeable = False
+    return sin_p, cos_p
+
+
+def _latlong_directions(height, width, rotation=0.0, rows=None):
+    theta, _ = _latlong_angles(height, width, rotation, rows)
     sin_t, cos_t = smath.sin(theta)[:, None], smath.cos(theta)[:, None]
-    sin_p, cos_p = smath.sin(phi)[None, :], smath.cos(phi)[None, :]
-    d = np.empty((height, width, 3), np.float64)
+    sin_p, cos_p = (trig[None, :] for trig in _latlong_column_trig(width, float(rotation)))
+    d = np.empty((len(theta), width, 3), np.float64)
     d[..., 0] = sin_p * sin_t
     d[..., 1] = cos_t
     d[..., 2] = -cos_p * sin_t
     return d
 
 
-def _angular_uvr(side):
-    """(u (W,), v (H,), r (H, W)) of the texel centres of a side x side angular map, float64."""
+def _angular_uvr(side, rows=None):
+    """(u (W,), v (H,), r (H, W)) of the texel centres of a side x side angular map (of rows
+    start .. stop-1 where ``rows`` = (start, stop)), float64."""
     centres = (np.arange(side, dtype=np.float64) + 0.5) / side
     u = 2.0 * centres - 1.0
-    v = 1.0 - 2.0 * centres
+    v = 1.0 - 2.0 * (centres if rows is None else centres[rows[0]:rows[1]])
     r = np.sqrt(v[:, None] * v[:, None] + u[None, :] * u[None, :])
     return u, v, r
 
 
-def texel_directions(probe):
+def texel_directions(probe, rows=None):
     """Unit direction of every texel centre, pointing from the scene towards the texel.
 
     Parameters
     ----------
     probe : Probe
+    rows : (start, stop), optional
+        Only rows start .. stop-1: the same values as those rows of the whole result.
 
     Returns
     -------
-    (H, W, 3) float64
+    (H, W, 3) float64 (stop - start rows with ``rows``)
         For an angular map, texels outside the disc (r > 1) get the direction of the rim, +Z
         (they have zero solid angle).  The exact centre of an odd-sized angular map is
         exactly (0, 0, -1).  With ``probe.rotation``, lat-long phi is shifted
@@ -236,21 +252,35 @@ def texel_directions(probe):
     """
     check_probe(probe)
     height, width = probe.shape
+    rows = _check_rows(rows, height)
     if probe.layout == "latlong":
-        return _latlong_directions(height, width, probe.rotation)
-    u, v, r = _angular_uvr(width)
+        return _latlong_directions(height, width, probe.rotation, rows)
+    u, v, r = _angular_uvr(width, rows)
     rc = np.minimum(r, 1.0)
     theta = np.pi * rc
     with np.errstate(invalid="ignore", divide="ignore"):
         scale = np.where(r > 0.0, smath.sin(theta) / r, 0.0)
-    d = np.empty((height, width, 3), np.float64)
+    d = np.empty((len(v), width, 3), np.float64)
     d[..., 0] = u[None, :] * scale
     d[..., 1] = v[:, None] * scale
     d[..., 2] = -smath.cos(theta)
     return rotate_y(d, probe.rotation)
 
 
-def texel_solid_angles(probe):
+def _check_rows(rows, height):
+    """None, or a row range (start, stop) with 0 <= start <= stop <= height, as ints."""
+    if rows is None:
+        return None
+    try:
+        start, stop = (operator.index(k) for k in rows)
+    except (TypeError, ValueError):
+        raise ParameterError(f"rows must be a (start, stop) pair of integers, got {rows!r}") from None
+    if not 0 <= start <= stop <= height:
+        raise ParameterError(f"rows must satisfy 0 <= start <= stop <= {height}, got {rows!r}")
+    return start, stop
+
+
+def texel_solid_angles(probe, rows=None):
     """Solid angle (sr) of every texel.
 
     Lat-long: exact, ``(2 pi / W)(cos theta_top - cos theta_bottom)``, evaluated as
@@ -264,18 +294,21 @@ def texel_solid_angles(probe):
     Parameters
     ----------
     probe : Probe
+    rows : (start, stop), optional
+        Only rows start .. stop-1: the same values as those rows of the whole result.
 
     Returns
     -------
-    (H, W) float64, >= 0
+    (H, W) float64, >= 0 (stop - start rows with ``rows``)
     """
     check_probe(probe)
     height, width = probe.shape
+    rows = _check_rows(rows, height)
     if probe.layout == "latlong":
-        theta, _ = _latlong_angles(height, width)
+        theta, _ = _latlong_angles(height, width, rows=rows)
         band = (2.0 * np.pi / width) * (2.0 * smath.sin(theta) * smath.sin(np.pi / (2.0 * height)))
-        return np.broadcast_to(band[:, None], (height, width)).copy()
-    _, _, r = _angular_uvr(width)
+        return np.broadcast_to(band[:, None], (len(theta), width)).copy()
+    _, _, r = _angular_uvr(width, rows)
     with np.errstate(invalid="ignore", divide="ignore"):
         density = np.where(r > 0.0, np.pi * smath.sin(np.pi * np.minimum(r, 1.0)) / r, np.pi * np.pi)
     omega = density * ((2.0 / width) * (2.0 / height))
@@ -287,7 +320,7 @@ def binned_integrals(owner, radiance, omega, n_bins):
     """Per-bin sums of ``radiance[i, c] * omega[i]`` over texels i with ``owner[i] == bin``.
 
     One serial pass in texel order with Neumaier-compensated float64 accumulators
-    (:func:`hybridocc.model._probe_kernels.binned_integrals`): the result is reproducible bit
+    (:func:`hybridocc.model._probe_kernels.accumulate_bins`): the result is reproducible bit
     for bit and accurate to a few ulps of each bin's sum.  ``owner[i] < 0`` skips texel i.
 
     Parameters
@@ -301,10 +334,27 @@ def binned_integrals(owner, radiance, omega, n_bins):
     -------
     (n_bins, 3) float64
     """
-    total = np.zeros((n_bins, 3), np.float64)
-    _k.binned_integrals(np.ascontiguousarray(owner, np.int64), np.ascontiguousarray(radiance),
-                        np.ascontiguousarray(omega), total, np.zeros((n_bins, 3), np.float64))
-    return total
+    sums = BinnedSums(n_bins)
+    sums.add(owner, radiance, omega)
+    return sums.result()
+
+
+class BinnedSums:
+    """:func:`binned_integrals` over texels that come in parts (bands of rows, in order): the
+    same pass and the same bits as one call over all of them."""
+
+    def __init__(self, n_bins):
+        self._total = np.zeros((n_bins, 3), np.float64)
+        self._comp = np.zeros((n_bins, 3), np.float64)  # the running compensation
+
+    def add(self, owner, radiance, omega):
+        """The next texels: owner (M,) int64, radiance (M, 3) float32, omega (M,) float64."""
+        _k.accumulate_bins(np.ascontiguousarray(owner, np.int64), np.ascontiguousarray(radiance),
+                           np.ascontiguousarray(omega), self._total, self._comp)
+
+    def result(self):
+        """(n_bins, 3) float64: each bin's sum with its compensation added."""
+        return self._total + self._comp
 
 
 def probe_integral(probe):

@@ -289,3 +289,40 @@ def test_the_owner_cache_is_bounded():
     big = Probe(np.zeros((1025, 1026, 3), np.float32), "latlong")  # over OWNER_CACHE_TEXELS: not kept
     sample_probe(big, 4)
     assert all(key[1:3] != (1025, 1026) for key in L._owner_cache)
+
+
+@pytest.mark.parametrize("name", ["random-latlong", "random-angular", "default"])
+@pytest.mark.parametrize("band_texels", [1, 47, 4 * 48, 10**9])
+def test_the_band_size_changes_no_bit(monkeypatch, name, band_texels):
+    """A probe too large for the owner cache is assigned and summed a band of rows at a time:
+    bands of one row, of rows that do not divide the height, or the whole probe give the same
+    owners and irradiance bits as the cached path's single pass, and keep the probe's energy."""
+    from hybridocc.model import lights as L
+
+    probe = PROBES[name]().rotated(17.0)
+    directions = fibonacci_directions(23)
+    L._owner_cache.clear()
+    whole = sample_probe(probe, 23)  # cached path: one pass over every texel
+    owners = brute_force_owners(probe, directions)
+    monkeypatch.setattr(L, "OWNER_CACHE_TEXELS", 0)  # every probe is "large"
+    monkeypatch.setattr(L, "OWNER_BAND_TEXELS", band_texels)
+    L._owner_cache.clear()
+    banded = sample_probe(probe, 23)
+    assert banded.irradiance.tobytes() == whole.irradiance.tobytes()
+    np.testing.assert_array_equal(texel_owners(probe, directions), owners)
+    assert np.allclose(banded.irradiance.sum(axis=0), probe_integral(probe), rtol=1e-12)
+    assert not L._owner_cache  # a large probe's owners are not kept
+
+
+@pytest.mark.parametrize("layout", ["latlong", "angular"])
+def test_rows_of_texel_directions_and_solid_angles_are_those_rows_of_the_whole(layout):
+    probe = random_probe(layout).rotated(33.0)
+    height = probe.shape[0]
+    for start, stop in [(0, height), (0, 1), (5, 12), (height - 1, height), (7, 7)]:
+        assert texel_directions(probe, rows=(start, stop)).tobytes() == \
+            texel_directions(probe)[start:stop].tobytes()
+        assert texel_solid_angles(probe, rows=(start, stop)).tobytes() == \
+            texel_solid_angles(probe)[start:stop].tobytes()
+    for bad in [(3, 2), (-1, 4), (0, height + 1), (0.5, 2), "ab", 3]:
+        with pytest.raises(ParameterError, match="rows"):
+            texel_directions(probe, rows=bad)
