@@ -46,6 +46,21 @@ def test_supersampled_render_is_the_reduced_large_render():
     assert same_array_bits(ss.buffers["triangle_id"], big.buffers["triangle_id"][1::2, 1::2])
 
 
+def test_the_automatic_camera_at_k_times_the_size_gives_the_supersampled_render_samples():
+    """What docs/spec.md tells an oracle: the high-resolution stages of a supersampled render
+    with the automatic camera are those of a plain render at K W x K H (the framing depends on
+    the aspect, not the size), so an export at that size holds them."""
+    from hybridocc.model.camera_spec import parse_camera
+
+    for camera in (None, parse_camera("3,2,5:0,0.5,0:35")):
+        ss = ho.render("default", width=16, height=12, supersample=3, camera=camera, **SMALL)
+        big = ho.render("default", width=48, height=36, camera=camera, **SMALL)
+        assert big.camera == ss.camera.with_size(48, 36)
+        for name in ("final", "global", "visibility", "ao", "ao_raw", "depth", "normal", "position"):
+            assert same_array_bits(ss.buffers[name], box_filter(big.buffers[name], 3)), name
+        assert same_array_bits(ss.buffers["triangle_id"], big.buffers["triangle_id"][1::3, 1::3])
+
+
 @pytest.mark.parametrize("k", [2, 4])
 def test_half_covered_edge_pixel_gets_its_coverage(k):
     """A quad on the ground whose edge x = e runs down the middle of one pixel column of a
