@@ -139,7 +139,8 @@ def _publish(tmp, path, exclusive):
     ``os.replace`` (the last writer wins), or, exclusive, a hard link, which fails where
     ``path`` exists: of writers racing to create the same file exactly one succeeds, and every
     other sees the winner's complete file.  On a file system without hard links the exclusive
-    write falls back to ``os.replace`` (and the race to the last writer)."""
+    write falls back to ``os.replace`` where ``path`` does not exist yet (writers racing in the
+    moment between that check and the rename: the last one's file stays)."""
     if exclusive:
         try:
             os.link(tmp, path)
@@ -148,6 +149,8 @@ def _publish(tmp, path, exclusive):
         except OSError as exc:
             if exc.errno not in (errno.EPERM, errno.EOPNOTSUPP, errno.ENOTSUP, errno.ENOSYS, errno.EMLINK):
                 raise
+            if os.path.lexists(path):
+                return False
         else:
             return True
     os.replace(tmp, path)

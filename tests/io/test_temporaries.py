@@ -79,4 +79,6 @@ def test_without_hard_links_an_exclusive_write_falls_back_to_a_rename(tmp_path, 
     path = tmp_path / "marker"
     assert write_bytes_atomic(path, b"data", exclusive=True) is True
     assert path.read_bytes() == b"data"
+    assert write_bytes_atomic(path, b"other", exclusive=True) is False  # still never over a file there
+    assert path.read_bytes() == b"data"
     assert sorted(os.listdir(tmp_path)) == ["marker"]
