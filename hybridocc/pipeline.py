@@ -203,28 +203,42 @@ def resolve_scene(scene, crease_angle=DEFAULT_CREASE_ANGLE):
     return resolved, info
 
 
+def read_probe(probe, layout="auto"):
+    """``(Probe, description)`` from None (the built-in default), a Probe, or an EXR / RGBE /
+    PFM path (read with ``layout``), not turned; the description names the source only
+    (:func:`turn_probe` completes it)."""
+    if probe is None:
+        return default_probe(), {"source": "builtin:default"}
+    if isinstance(probe, Probe):
+        return probe, {"source": "array"}
+    if isinstance(probe, (str, os.PathLike)):
+        return load_probe(probe, layout=layout), {"source": os.fspath(probe), "file_sha256": file_digest(probe),
+                                                  "absolute_path": os.path.abspath(probe)}
+    raise ParameterError(f"probe must be a hybridocc.Probe, a probe file path or None, got {type(probe).__name__}"
+                         + (" (wrap an array in hybridocc.Probe(radiance, layout))" if isinstance(probe, np.ndarray) else ""))
+
+
+def turn_probe(read, rotation=0.0):
+    """``(Probe, description)`` of a :func:`read_probe` pair turned by a further ``rotation``
+    degrees about +Y; the description gains the layout, shape, radiance digest and the probe's
+    total ``rotation_deg``."""
+    resolved, info = read
+    digest = resolved.radiance_digest()  # kept by the probe, so every turned copy shares it
+    if rotation:
+        resolved = resolved.rotated(rotation)
+    return resolved, dict(info, layout=resolved.layout, shape=list(resolved.radiance.shape), radiance_sha256=digest,
+                          rotation_deg=resolved.rotation)
+
+
 def resolve_probe(probe, layout="auto", rotation=0.0):
     """``(Probe, description)`` from None (the built-in default), a Probe, or an EXR / RGBE /
     PFM path (read with ``layout``), turned by a further ``rotation`` degrees about +Y; the
     description records the probe's total ``rotation_deg``."""
-    if probe is None:
-        resolved, info = default_probe(), {"source": "builtin:default"}
-    elif isinstance(probe, Probe):
-        resolved, info = probe, {"source": "array"}
-    elif isinstance(probe, (str, os.PathLike)):
-        resolved = load_probe(probe, layout=layout)
-        info = {"source": os.fspath(probe), "file_sha256": file_digest(probe), "absolute_path": os.path.abspath(probe)}
-    else:
-        raise ParameterError(f"probe must be a hybridocc.Probe, a probe file path or None, got {type(probe).__name__}"
-                             + (" (wrap an array in hybridocc.Probe(radiance, layout))" if isinstance(probe, np.ndarray) else ""))
-    if rotation:
-        resolved = resolved.rotated(rotation)
-    info.update(layout=resolved.layout, shape=list(resolved.radiance.shape),
-                radiance_sha256=resolved.radiance_digest(), rotation_deg=resolved.rotation)
-    return resolved, info
+    return turn_probe(read_probe(probe, layout), rotation)
 
 
-def resolve_lights(probe, light_list, n_lights, layout="auto", *, sample=True, rotation=0.0, background=False):
+def resolve_lights(probe, light_list, n_lights, layout="auto", *, sample=True, rotation=0.0, background=False,
+                   read=None):
     """``(probe, lights, description)``: the one rule for where a render's lights come from.
 
     An explicit ``light_list`` (a :class:`Lights`) is used as it is, and the probe is not read
@@ -233,7 +247,8 @@ def resolve_lights(probe, light_list, n_lights, layout="auto", *, sample=True, r
     it must be given (None: ParameterError, nothing to show).  Otherwise the probe is resolved
     (:func:`resolve_probe`) and, when ``sample`` is true, sampled into ``n_lights`` lights
     (``sample=False`` -- the truth's level "probe" -- returns the probe and lights None).
-    ``rotation`` turns the probe (degrees about +Y) before it is sampled or shown.
+    ``rotation`` turns the probe (degrees about +Y) before it is sampled or shown.  ``read``:
+    the probe's :func:`read_probe` pair, when the caller has read it already.
     """
     if light_list is not None and sample:
         if not isinstance(light_list, Lights):
@@ -242,9 +257,9 @@ def resolve_lights(probe, light_list, n_lights, layout="auto", *, sample=True, r
             return None, light_list, {"source": "explicit light list"}
         if probe is None:
             raise ParameterError("background needs a probe to show; with an explicit light list, give the probe too")
-        shown, info = resolve_probe(probe, layout, rotation)
+        shown, info = turn_probe(read or read_probe(probe, layout), rotation)
         return shown, light_list, {"source": "explicit light list", "background_probe": info}
-    probe, info = resolve_probe(probe, layout, rotation)
+    probe, info = turn_probe(read or read_probe(probe, layout), rotation)
     return probe, (sample_probe(probe, n_lights) if sample else None), info
 
 

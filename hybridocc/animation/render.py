@@ -7,7 +7,7 @@ from ..io import file_digest
 from ..model.camera import Camera, frame_bounds
 from ..model.camera_spec import CameraSpec
 from ..model.scene import DEFAULT_CREASE_ANGLE, load_scene
-from ..pipeline import RenderSettings, apply_overrides, render, resolve_camera, resolve_lights, resolve_probe
+from ..pipeline import RenderSettings, apply_overrides, read_probe, render, resolve_camera, resolve_lights
 from .builtin import get_animation
 from .sequences import SEQUENCE_CREASE_ANGLE
 from .model import Animation, _diagonal
@@ -90,10 +90,15 @@ def iter_render_animation(animation, probe=None, *, frames=None, settings=None, 
     if progress is not None and not callable(progress):
         raise ParameterError("progress must be callable or None")
     # the only per-animation precomputation: the probe sampled into lights, once
+    # the probe is read once: sampled here, and shown by every frame with a background (handed
+    # over unturned, as a Probe: each render turns it, without reading or copying it)
+    read = None
+    if light_list is None or (settings.background and probe is not None):
+        read = read_probe(probe, probe_layout)
     _, lights, probe_info = resolve_lights(probe, light_list, settings.lights, probe_layout,
-                                           rotation=settings.probe_rotation, background=settings.background)
-    if settings.background:  # shown by every frame: resolved once, unturned (each render turns it)
-        probe = resolve_probe(probe, probe_layout)[0]
+                                           rotation=settings.probe_rotation, background=settings.background,
+                                           read=read)
+    shown = read[0] if settings.background else None
     sources = getattr(animation, "sources", None)
     if sources is not None:  # mesh files: loaded smooth (SEQUENCE_CREASE_ANGLE), as the settings record
         if settings.crease_angle not in (DEFAULT_CREASE_ANGLE, SEQUENCE_CREASE_ANGLE):
@@ -113,8 +118,7 @@ def iter_render_animation(animation, probe=None, *, frames=None, settings=None, 
             clock = time.perf_counter()
             scene = animation.frame(k)
             pose_s = time.perf_counter() - clock
-            result = render(scene, probe if settings.background else None, light_list=lights, camera=camera,
-                            settings=settings, progress=progress)
+            result = render(scene, shown, light_list=lights, camera=camera, settings=settings, progress=progress)
             result.timings = {"pose": pose_s, **result.timings}
             result.inputs["probe"] = dict(probe_info)
             info = {"name": animation.name, "source": getattr(animation, "source", None), "frame": k,

@@ -7,7 +7,7 @@ from dataclasses import asdict
 import numpy as np
 from PIL import Image
 
-from .._validate import check_optional_real
+from .._validate import check_real
 from ..animation.model import DEFAULT_FPS, _check_fps
 from ..errors import InputFileError, ParameterError
 from ..io import (DEFAULT_EXPOSURE_EV, atomic_output_dir, auto_exposure, buffer_digest, preview_description,
@@ -86,7 +86,12 @@ def write_animation(results, out_dir, *, preview="gif", fps=None, exposure=DEFAU
     preview = None if preview in (None, "none") else preview
     if fps is not None:
         fps = _check_fps(fps)
-    exposure = check_optional_real("exposure", exposure, -64.0, 64.0)
+    if exposure is not None:
+        try:
+            exposure = check_real("exposure", exposure, -64.0, 64.0)
+        except ParameterError:
+            raise ParameterError(f"exposure must be a finite EV in [-64, 64] or None (automatic), got {exposure!r}") \
+                from None
     scale = None  # the GIF's one scale of an automatic exposure
     out_dir = _check_out_dir(out_dir)
     entries, previews, first = [], _PreviewSpool(), None

@@ -155,8 +155,16 @@ class Probe:
         return known
 
     def rotated(self, degrees):
-        """This probe turned by a further ``degrees`` about +Y (the same radiance array)."""
-        return Probe(self.radiance, self.layout, self.rotation + float(check_real("probe rotation", degrees)))
+        """This probe turned by a further ``degrees`` about +Y: the same (validated, read-only)
+        radiance array and its digest, not a copy (a frame of an animation turns its probe)."""
+        turned = object.__new__(Probe)
+        object.__setattr__(turned, "radiance", self.radiance)
+        object.__setattr__(turned, "layout", self.layout)
+        object.__setattr__(turned, "rotation", check_real("probe rotation", self.rotation + check_real("probe rotation",
+                                                                                                       degrees)))
+        if "_radiance_digest" in self.__dict__:
+            object.__setattr__(turned, "_radiance_digest", self.__dict__["_radiance_digest"])
+        return turned
 
     def __repr__(self):
         turn = f", rotation={self.rotation!r}" if self.rotation else ""
@@ -272,7 +280,7 @@ def _check_rows(rows, height):
     if rows is None:
         return None
     try:
-        start, stop = (operator.index(k) for k in rows)
+        start, stop = (operator.index(k) for k in rows if not isinstance(k, (bool, np.bool_)))
     except (TypeError, ValueError):
         raise ParameterError(f"rows must be a (start, stop) pair of integers, got {rows!r}") from None
     if not 0 <= start <= stop <= height:

@@ -84,6 +84,31 @@ def test_a_frame_with_its_background_is_a_standalone_render_of_its_pose_with_the
     assert same_bits(given, result) and given["background"].tobytes() == result["background"].tobytes()
 
 
+def test_an_animation_reads_its_probe_file_once_and_never_copies_it(tmp_path, monkeypatch):
+    """The lights and every frame's background come from one read of the file; each frame's
+    render turns the probe without copying or hashing its radiance again."""
+    from hybridocc import pipeline
+    from hybridocc.model.probe import save_probe
+
+    path = tmp_path / "sky.exr"
+    save_probe(path, ho.default_probe(64))
+    reads, loaded = [], pipeline.load_probe
+
+    def counted(*args, **kwargs):
+        reads.append(args)
+        return loaded(*args, **kwargs)
+
+    monkeypatch.setattr(pipeline, "load_probe", counted)
+    settings = replace(SMALL, background=True, probe_rotation=45.0)
+    results = anim.render_animation("flag", str(path), frames=3, settings=settings)
+    assert len(reads) == 1
+    assert all(r.inputs["probe"]["absolute_path"] == str(path) for r in results)
+    probe = ho.default_probe(64)
+    turned = probe.rotated(45.0).rotated(-10.0)
+    assert turned.radiance is probe.radiance and not turned.radiance.flags.writeable
+    assert turned.rotation == 35.0 and turned.radiance_digest() == probe.radiance_digest()
+
+
 def test_frames_carry_no_state_so_order_and_subset_do_not_matter(flag_frames):
     flag, results = flag_frames
     settings = results[0].settings  # ssao_radius resolved
@@ -335,6 +360,23 @@ def test_animate_exposure_and_background_reach_every_frame_and_the_gif(tmp_path)
     for entry in manifest["frames"]:
         assert json.loads((auto / entry["dir"] / "manifest.json").read_text())["preview"]["operator"] == \
             "auto-reinhard"
+
+
+def test_an_automatic_gif_has_one_scale_the_first_frames_while_each_png_has_its_own(tmp_path):
+    import imageio.v3 as iio
+
+    first, second = anim.render_animation("flag", frames=[0, 1], settings=SMALL)
+    second.buffers["final"] = second.buffers["final"] * np.float32(4)  # two EV brighter
+    manifest = ho.write_animation([first, second], tmp_path / "a", exposure=None)
+    scale = manifest["preview"]["exposure_scale"]
+    gif = iio.imread(tmp_path / "a" / "preview.gif", index=None).astype(int)
+    pngs = [iio.imread(tmp_path / "a" / entry["dir"] / "final.png").astype(int) for entry in manifest["frames"]]
+    for k, result in enumerate((first, second)):
+        # the extended Reinhard curve, white 4 (docs/output_format.md), at the first frame's scale
+        x = np.maximum(result["final"].astype(np.float64), 0) * scale
+        assert np.abs(gif[k] - srgb8(np.clip(x * (1 + x / 16) / (1 + x), 0, 1))).mean() < 3
+    assert gif[1].mean() > 1.4 * gif[0].mean()  # one scale: the brighter frame shows brighter
+    assert np.abs(pngs[1] - pngs[0]).mean() < 3  # each final.png auto-exposed on its own
 
 
 @pytest.mark.parametrize("scenes, options, message", [

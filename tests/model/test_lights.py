@@ -323,6 +323,6 @@ def test_rows_of_texel_directions_and_solid_angles_are_those_rows_of_the_whole(l
             texel_directions(probe)[start:stop].tobytes()
         assert texel_solid_angles(probe, rows=(start, stop)).tobytes() == \
             texel_solid_angles(probe)[start:stop].tobytes()
-    for bad in [(3, 2), (-1, 4), (0, height + 1), (0.5, 2), "ab", 3]:
+    for bad in [(3, 2), (-1, 4), (0, height + 1), (0.5, 2), "ab", 3, (False, True)]:
         with pytest.raises(ParameterError, match="rows"):
             texel_directions(probe, rows=bad)
