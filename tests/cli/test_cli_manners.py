@@ -69,19 +69,19 @@ def test_reprs_are_short_and_hold_no_arrays():
 
 def test_a_render_leaves_no_cyclic_garbage_after_its_first_frame():
     """What lets the console entry run the command line's process without collecting its start-up
-    objects: a second render of a scene finds nothing for the collector."""
-    import gc
-    small = dict(width=32, height=24, lights=4, shadow_resolution=32, ssao_samples=4)
-    ho.render("sphere", **small)
-    enabled = gc.isenabled()
-    gc.disable()
-    try:
-        gc.collect()
-        ho.render("sphere", **small)
-        assert gc.collect() == 0
-    finally:
-        if enabled:
-            gc.enable()
+    objects: a second render of a scene finds nothing for the collector.  In a fresh process, so
+    that no other test's threads (a Dask cluster's event loop) make garbage meanwhile."""
+    code = ("import gc\n"
+            "import hybridocc as ho\n"
+            "small = dict(width=32, height=24, lights=4, shadow_resolution=32, ssao_samples=4)\n"
+            "ho.render('sphere', **small)\n"
+            "gc.disable()\n"
+            "gc.collect()\n"
+            "ho.render('sphere', **small)\n"
+            "print(gc.collect())\n")
+    done = subprocess.run([sys.executable, "-P", "-c", code], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "0"
 
 
 def test_console_is_the_script_and_freezes_its_start_up(tmp_path):
