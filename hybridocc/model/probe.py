@@ -66,7 +66,10 @@ SUN_RADIANCE = (360.0 * 1.0, 360.0 * 0.93, 360.0 * 0.82)
 
 
 def _describe_bad_texels(rad):
-    """Message naming how many texels are NaN / Inf / negative and where the first one is."""
+    """Message naming how many texels are NaN / Inf / negative and where the first one is; None
+    when there are none."""
+    if rad.min() >= 0.0 and rad.max() < np.inf:  # two passes, no temporaries (NaN fails both)
+        return None
     nan = np.isnan(rad).any(axis=2)
     inf = np.isinf(rad).any(axis=2)
     with np.errstate(invalid="ignore"):
