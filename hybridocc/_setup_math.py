@@ -38,6 +38,11 @@ def arctan2(y, x):
     return _elementwise(math.atan2, y, x)
 
 
+def power(x, y):
+    """Elementwise ``math.pow(x, y)``."""
+    return _elementwise(math.pow, x, y)
+
+
 def radians(degrees):
     """Degrees to radians, ``x * (pi / 180)`` (one rounding, as math.radians)."""
     return np.asarray(degrees, np.float64) * (math.pi / 180.0)

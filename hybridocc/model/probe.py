@@ -33,10 +33,10 @@ Conventions (docs/probe_and_lights.md):
 * the probe's integral over the sphere is defined as ``sum(radiance * solid_angle)`` over texels
   (:func:`probe_integral`): this quadrature, nothing else, is what the lights must conserve.
 
-Transcendentals (sin, cos) go through the C library (:mod:`hybridocc._setup_math`), in float64,
-when directions or solid angles are built (and once when the default probe is built; only
-:func:`lookup` uses NumPy's arctan2); every later step only adds and multiplies,
-and sums run in a fixed order (:func:`probe_integral`).
+Transcendentals (sin, cos, and arctan2 in :func:`lookup`) go through the C library
+(:mod:`hybridocc._setup_math`), in float64, when directions or solid angles are built, when
+the default probe is built and when directions are looked up; every later step only adds and
+multiplies, and sums run in a fixed order (:func:`probe_integral`).
 """
 import operator
 import os
@@ -432,16 +432,16 @@ def lookup(probe, directions):
         local = rotate_y(np.stack([x, y, z], axis=-1), -probe.rotation)
         x, y, z = local[..., 0], local[..., 1], local[..., 2]
     if probe.layout == "latlong":
-        u = np.arctan2(x, -z) / (2.0 * np.pi)
+        u = smath.arctan2(x, -z) / (2.0 * np.pi)  # libm, as every transcendental of an output
         u = np.where(u < 0.0, u + 1.0, u)
         if probe.rotation:
             u = np.mod(u + probe.rotation / 360.0, 1.0)
-        v = np.arctan2(np.sqrt(x * x + z * z), y) / np.pi
+        v = smath.arctan2(np.sqrt(x * x + z * z), y) / np.pi
         col = np.floor(u * width)
         row = np.floor(v * height)
     else:
         s = np.sqrt(x * x + y * y)
-        r = np.arctan2(s, -z) / np.pi
+        r = smath.arctan2(s, -z) / np.pi
         with np.errstate(invalid="ignore", divide="ignore"):
             u = np.where(s > 0.0, r * x / s, r)
             v = np.where(s > 0.0, r * y / s, 0.0)

@@ -4,7 +4,7 @@ import pytest
 import trimesh
 
 from hybridocc.model.camera import frame_bounds
-from hybridocc.errors import InputFileError, SceneError
+from hybridocc.errors import InputFileError, ParameterError, SceneError
 from hybridocc.stages.raster import rasterize
 from hybridocc.scenes import default_scene, get_scene, sphere_scene
 from hybridocc.model.scene import Scene, load_scene
@@ -147,3 +147,23 @@ def test_a_scene_keeps_its_own_copy_so_its_digest_and_shadow_corners_stay_true()
     assert scene.digest() == digest == Scene(base.vertices, base.faces, base.normals, base.albedo).digest()
     np.testing.assert_array_equal(render_shadow_maps(scene, frames).view(np.uint32), maps.view(np.uint32))
     assert not np.shares_memory(scene.vertices, buf) and not scene.vertices.flags.writeable
+
+
+def test_srgb8_decoding_is_the_standard_curve_from_a_libm_table():
+    """The 8-bit sRGB codes of colours and textures decode by IEC 61966-2-1: 0 and 255 exactly,
+    the linear segment exactly (code / 255 / 12.92 up to code 10), and the power segment as
+    Python's math.pow gives it (so not NumPy's CPU-dependent SIMD power)."""
+    import math
+
+    from hybridocc.colour import srgb8_to_linear
+
+    table = srgb8_to_linear(np.arange(256, dtype=np.uint8))
+    assert table.dtype == np.float32 and table[0] == 0.0 and table[255] == 1.0
+    for code in range(256):
+        c = code / 255.0
+        want = c / 12.92 if c <= 0.04045 else math.pow((c + 0.055) / 1.055, 2.4)
+        assert table[code] == np.float32(want), code
+    assert abs(float(table[128]) - 0.21586050011389926) < 1e-7  # the curve's textbook mid-grey
+    assert np.all(np.diff(table) > 0)
+    with pytest.raises(ParameterError, match="uint8"):
+        srgb8_to_linear(np.array([1.0]))

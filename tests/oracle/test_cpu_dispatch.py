@@ -67,6 +67,13 @@ for name, build in BUILTIN_ANIMATIONS.items():
 lights = sample_probe(default_probe(), 128)
 out.update({"lights.directions": d(lights.directions), "lights.irradiance": d(lights.irradiance),
             "noise": d(noise_texture(seed=3)), "ssao": d(ssao_kernel(16, seed=3)), "dither": d(dither_rotations(seed=3))})
+from hybridocc.colour import srgb8_to_linear
+from hybridocc.model.probe import Probe, lookup
+rays = np.random.default_rng(3).standard_normal((100000, 3))  # the background layer's lookups
+grid = Probe(np.arange(512 * 1024 * 3, dtype=np.float32).reshape(512, 1024, 3))
+disc = Probe(np.arange(301 * 301 * 3, dtype=np.float32).reshape(301, 301, 3), "angular")
+out.update({"lookup.latlong": d(lookup(grid.rotated(33.0), rays)), "lookup.angular": d(lookup(disc.rotated(33.0), rays)),
+            "srgb8": d(srgb8_to_linear(np.arange(256, dtype=np.uint8)))})
 print(json.dumps(out))
 """
 
