@@ -22,7 +22,7 @@ Contract (docs/oracle.md, "Export"): :func:`export` renders a configuration with
 The tables come from the public stage functions (``fit_light_frames``, ``render_shadow_maps``,
 ``noise_texture``, ``noise_shifts``, ``ssao_kernel``, ``dither_rotations``, ``filter_taps``)
 with the render's settings, so re-running the stages from the exported files alone gives the
-exported outputs bit for bit (tests/test_export.py proves it stage by stage).
+exported outputs bit for bit (tests/formats/test_export.py proves it stage by stage).
 :func:`load_export` reads a directory back (:class:`Export`).
 """
 import math

@@ -195,13 +195,13 @@ def exposure_scale(ev):
 
 
 def preview_srgb(rgb, exposure=DEFAULT_EXPOSURE_EV):
-    """The preview image: the one operator of ``final.png`` (docs/output_format.md, "Preview").
+    """The preview image: the one operator of ``final.png`` (docs/output_format.md, "PNG preview").
 
     ``exposure`` a number (EV, default 0): Mitsuba's film development -- per channel
     ``clip(max(c, 0) 2^EV, 0, 1)``, then :func:`encode_srgb8` (exact sRGB OETF, round half up);
     no tone curve, so what is brighter than 1 after exposure clips to white, as Mitsuba's sRGB
     output does at the same exposure.  ``exposure=None``: the automatic preview of output
-    formats 1 and 2 (:func:`tonemap_srgb`: median luminance to 0.18, extended Reinhard, W = 4).
+    formats 1 to 3 (:func:`tonemap_srgb`: median luminance to 0.18, extended Reinhard, W = 4).
 
     Parameters
     ----------

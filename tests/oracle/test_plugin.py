@@ -139,3 +139,20 @@ def test_the_example_project_passes(inner, shared_cache):
 
     assert re.search(r"over threshold [1-9][0-9]* pixels? .*before the position tolerance, 0 after",
                      result.stdout.str()), result.stdout.str()
+
+
+@pytest.mark.parametrize("how", ["-p", "pytest_plugins", "entry point alone"])
+def test_the_installed_plugin_also_loads_by_its_module_name(pytester, how):
+    """With hybridocc installed (its pytest11 entry point autoloads, as in a user's project),
+    ``-p hybridocc.oracle.pytest_plugin`` and ``pytest_plugins = [...]`` as docs/oracle.md shows
+    them must not register the plugin a second time (pytest refuses a module registered under
+    two names: the entry point is named after the module)."""
+    from importlib.metadata import entry_points
+
+    names = [e.name for e in entry_points(group="pytest11") if e.value == "hybridocc.oracle.pytest_plugin"]
+    assert names == ["hybridocc.oracle.pytest_plugin"], names
+    pytester.makepyfile(test_fixture="def test_fixture(hybridocc_cache_dir):\n    assert hybridocc_cache_dir\n")
+    if how == "pytest_plugins":
+        pytester.makeconftest('pytest_plugins = ["hybridocc.oracle.pytest_plugin"]\n')
+    result = pytester.runpytest_subprocess(*(["-p", "hybridocc.oracle.pytest_plugin"] if how == "-p" else []))
+    result.assert_outcomes(passed=1)
