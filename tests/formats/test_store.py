@@ -208,6 +208,6 @@ def test_the_pytest_fixture_takes_a_store_entry(pytester, store, monkeypatch):
         def test_ambiguous(hybridocc_reference):
             hybridocc_reference(store=STORE, scene="sphere")
     """)
-    result = pytester.runpytest("-p", "hybridocc.pytest_plugin", "-W", "ignore::pytest.PytestAssertRewriteWarning")
+    result = pytester.runpytest("-p", "hybridocc.oracle.pytest_plugin", "-W", "ignore::pytest.PytestAssertRewriteWarning")
     result.assert_outcomes(passed=2, failed=1)
     result.stdout.fnmatch_lines(["*ParameterError: *2 store entries match scene='sphere'; they differ in lights*"])
