@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..colour import srgb8_to_linear
+from ..colour import srgb8_to_linear, srgb_to_linear
 from ..errors import SceneError
 
 #: wrap mode names and their kernel codes; the glTF sampler constants map onto them
@@ -50,4 +50,7 @@ def texture_from_srgb8(pixels, wrap_s="repeat", wrap_t="repeat"):
         p = p[..., None]
     if p.shape[2] < 3:
         p = np.repeat(p[..., :1], 3, axis=2)
-    return Texture(srgb8_to_linear(np.asarray(p[..., :3], np.uint8)), wrap_s, wrap_t)
+    rgb = p[..., :3]
+    if rgb.dtype == np.uint8:  # what files give: the 256-entry table
+        return Texture(srgb8_to_linear(rgb), wrap_s, wrap_t)
+    return Texture(srgb_to_linear(rgb.astype(np.float64) / 255.0).astype(np.float32), wrap_s, wrap_t)

@@ -142,7 +142,7 @@ def test_the_example_project_passes(inner, shared_cache):
 
 
 @pytest.mark.parametrize("how", ["-p", "pytest_plugins", "entry point alone"])
-def test_the_installed_plugin_also_loads_by_its_module_name(pytester, how):
+def test_the_installed_plugin_also_loads_by_its_module_name(pytester, monkeypatch, how):
     """With hybridocc installed (its pytest11 entry point autoloads, as in a user's project),
     ``-p hybridocc.oracle.pytest_plugin`` and ``pytest_plugins = [...]`` as docs/oracle.md shows
     them must not register the plugin a second time (pytest refuses a module registered under
@@ -151,6 +151,7 @@ def test_the_installed_plugin_also_loads_by_its_module_name(pytester, how):
 
     names = [e.name for e in entry_points(group="pytest11") if e.value == "hybridocc.oracle.pytest_plugin"]
     assert names == ["hybridocc.oracle.pytest_plugin"], names
+    monkeypatch.delenv("PYTEST_DISABLE_PLUGIN_AUTOLOAD", raising=False)  # what an installed user has
     pytester.makepyfile(test_fixture="def test_fixture(hybridocc_cache_dir):\n    assert hybridocc_cache_dir\n")
     if how == "pytest_plugins":
         pytester.makeconftest('pytest_plugins = ["hybridocc.oracle.pytest_plugin"]\n')
