@@ -7,7 +7,7 @@ would run one thread per pixel.
 
 ``precision=np.float64`` follows the specification's arithmetic exactly and is expected to give
 hybridocc's bits; ``precision=np.float32`` does every operation in float32, as a typical
-shader would, and is expected to differ in a few samples (see test_numpy_ssao.py).
+shader would, and is expected to differ in a few samples (see test_against_hybridocc.py).
 """
 import json
 from pathlib import Path
