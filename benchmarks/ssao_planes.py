@@ -23,10 +23,10 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "stages"))
-from test_ssao import FLOOR, convex_region_depth, floor_camera, ndc_depth  # noqa: E402
+from test_ssao import FLOOR, convex_region_depth, floor_camera, ndc_depth
 
-from hybridocc.model.camera import Camera  # noqa: E402
-from hybridocc.stages.ssao import compute_ssao  # noqa: E402
+from hybridocc.model.camera import Camera
+from hybridocc.stages.ssao import compute_ssao
 
 
 def below_one(depth, camera, **kw):
