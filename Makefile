@@ -38,7 +38,7 @@ bench: $(VENV)/.installed  ## frame (before/after BENCH_BASELINE), profile, llvm
 	$(BIN)/python benchmarks/bench_raster.py
 	$(BIN)/python benchmarks/bench_animation.py
 
-accuracy: $(VENV)/.installed-test  ## error against ray-cast ground truth (about 10 minutes)
+accuracy: $(VENV)/.installed-test  ## error against ray-cast ground truth (about 4-8 minutes)
 	$(BIN)/python benchmarks/accuracy.py
 
 clean:

@@ -1,10 +1,10 @@
 """Accuracy of hybrid self shadowing against the ray-cast ground truth (hybridocc.truth).
 
-Design (fits ~10-15 minutes on 2 shared cores; shadow-map cost does not shrink with the
+Design (about 4-8 minutes on 2 cores, 4.2 in the committed run; shadow-map cost does not shrink with the
 image, so the sweep, not the image, is what is budgeted):
 
 * scenes: the built-in ``default``, ``sphere``, ``plane`` and the study's thin-occluder
-  ``fins`` (:mod:`hybridocc.study_scenes`), each under the built-in default probe (a sky with a
+  ``fins`` (:mod:`hybridocc.scenes.study`), each under the built-in default probe (a sky with a
   strong sun: the "unbalanced" probe), 320 x 240, the automatic camera;
 * per scene, a full **lights x shadow resolution** grid, {32, 128, 512, 2048} x
   {128, 256, 512, 1024}, with the lookup noise on (radius 1.5 texels), plus the noise **off**
@@ -15,7 +15,7 @@ image, so the sweep, not the image, is what is budgeted):
 * truth level "probe" (the target; M = 4096 stratified samples x 2 repeats per pixel, error
   measured from the repeats' spread) and level "lights" for each N (exact visibility of the
   same lights: isolates the shadow-map error);
-* a control: the default and fins scenes under a **uniform** white probe (balanced), baseline
+* a control: every scene under a **uniform** white probe (balanced), baseline
   configuration only, to see whether AO alone is competitive when the probe has no sun;
 * metrics per image against the truth: relative RMSE, mean absolute error (linear units),
   SSIM (scikit-image, Wang et al. settings, data range = truth max - min), and time per frame
@@ -32,7 +32,7 @@ is there; the metrics are computed afterwards from the store's entries.
 Writes ``benchmarks/results/accuracy.md``, ``accuracy.json``, ``accuracy.png`` (curves) and
 ``accuracy_fins.png`` (bleeding images).
 
-    python benchmarks/accuracy.py            # the study (~10-15 min on 2 cores)
+    python benchmarks/accuracy.py            # the study (about 4-8 min on 2 cores)
     python benchmarks/accuracy.py --quick    # a 1-minute smoke run (small images and sweeps)
     python benchmarks/accuracy.py --store refs/accuracy --workers 2   # keep the store; resume
 """

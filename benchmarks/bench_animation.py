@@ -85,7 +85,8 @@ def main():
         "evaluates every pose). Per frame: the pose (deformation, motion, normals) and every stage "
         "of `render` -- the shadow frames are refitted to the frame's box and all 128 maps redrawn.",
         "",
-        f"Command: `python benchmarks/bench_animation.py --frames {args.frames}`",
+        f"Command: `python benchmarks/bench_animation.py --frames {args.frames}"
+        + "".join(f" --scene {name}" for name in (args.scene or ())) + "`",
         "",
         f"Load average when it ran: {os.getloadavg()[0]:.2f} (other processes share the cores).",
         "",

@@ -14,7 +14,7 @@ figure.  With ``--baseline REV`` the package at git revision REV runs the same t
 first, for comparison.  Writes
 ``benchmarks/results/compile.md`` and ``compile.json``.
 
-    python benchmarks/bench_compile.py [--warm-runs 3] [--baseline 1f02ffb]
+    python benchmarks/bench_compile.py [--warm-runs 3] [--cold-runs 1] [--baseline 1f02ffb]
 """
 import argparse
 import contextlib

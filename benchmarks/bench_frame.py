@@ -7,7 +7,7 @@ into a temporary folder) runs too, in processes alternating with the working tre
 keeping its fastest of ``--rounds`` processes: a before/after table measured under the same
 load.  Writes ``benchmarks/results/frame.md`` and ``frame.json``.
 
-    python benchmarks/bench_frame.py                       # 128 and 512 lights, 512^2 and 1024^2
+    python benchmarks/bench_frame.py                       # 128 and 512 lights at 512^2, 512 at 1024^2
     python benchmarks/bench_frame.py --baseline 1f02ffb    # and the same rows for that revision
     python benchmarks/bench_frame.py --quick               # a smaller smoke run
 """

@@ -1,7 +1,7 @@
 """Shadow-map pass side by side: hybridocc against Mesa llvmpipe (software OpenGL) via moderngl.
 
 Both draw the same orthographic depth maps of the same triangles with hybridocc's own light
-matrices (:func:`hybridocc.shadow.fit_light_frames`): llvmpipe into one depth-only
+matrices (:func:`hybridocc.stages.shadow.fit_light_frames`): llvmpipe into one depth-only
 framebuffer (DEPTH_TEST LESS, no colour attachment), cleared and redrawn per light, the
 vertex shader applying the light's 3 x 4 matrix (x_ndc = 2 x_texel / R - 1, y_ndc =
 2 y_texel / R - 1, z_ndc = 2 depth - 1), ``glFinish`` after the last map; hybridocc through

@@ -87,7 +87,7 @@ def main():
         f"Machine: {platform.machine()}, {os.cpu_count()} CPUs, {numba.get_num_threads()} Numba threads, "
         f"Python {platform.python_version()}, Numba {numba.__version__}; load average before "
         f"{load[0]:.2f}.  Seconds, fastest of {args.repeats} after a warm-up run "
-        "(`python benchmarks/bench_raster.py`).",
+        f"(`python benchmarks/bench_raster.py {' '.join(sys.argv[1:])}`).".replace(" `)", "`)"),
         "",
         "| pass | configuration | best s | all runs s | triangles/s |",
         "|---|---|---|---|---|",

@@ -1,6 +1,6 @@
 """How frame time grows with triangles and lights: a table and the linear costs it implies.
 
-Scenes: :func:`hybridocc.scene.sphere_scene` tessellated to about 10 k, 100 k and 1 M
+Scenes: :func:`hybridocc.scenes.sphere_scene` tessellated to about 10 k, 100 k and 1 M
 triangles (icosphere subdivisions and ground cells); 640 x 480, 512^2 maps, 16 SSAO samples.
 Rows: triangles at 128 lights, then lights 32 .. 4096 at 100 k triangles.  Each stage's time is its
 fastest over ``--repeats`` rounds after a warm-up, a round rendering every row once.  From the rows the script fits

@@ -36,7 +36,7 @@ def loadavg():
 
 def run_cli(spec_path, store, options):
     """One fresh ``hybridocc sweep`` process (it pays its own start-up, like a user's run):
-    (wall s, sum of the entries' own times s, the cluster description)."""
+    (wall s, sum of the entries' own times s)."""
     from hybridocc.formats.store import Store
 
     command = [sys.executable, "-m", "hybridocc.cli", "sweep", str(spec_path), "--out", str(store), "--quiet"]

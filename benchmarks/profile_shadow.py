@@ -4,7 +4,7 @@ Stages: the ``timings`` of :func:`hybridocc.render` (default scene, 640 x 480, 1
 samples, ``--lights`` lights, ``--resolution``^2 maps), fastest of ``--repeats`` frames.
 
 Shadow-map pass: the shadow kernel run with its ``phase`` argument stopping every triangle
-after one phase (hybridocc._raster_kernels.PHASE_*), on the same batches as a frame:
+after one phase (hybridocc.stages._raster_kernels.PHASE_*), on the same batches as a frame:
 
 * set-up: every triangle's corners transformed and snapped, its box, area, edge functions and
   depth slopes into records, SETUP_CHUNK triangles at a time (the vectorised loop), no texel visited;
