@@ -12,7 +12,7 @@ import numpy as np
 from . import _setup_math as smath
 from .errors import ParameterError
 
-__all__ = ["LUMINANCE", "luminance", "srgb_to_linear", "srgb8_to_linear"]
+__all__ = ["LUMINANCE", "luminance", "srgb_to_linear", "srgb8_to_linear", "decode_srgb_codes"]
 
 #: Rec. 709 / sRGB luminance weights (float64).
 LUMINANCE = np.array([0.2126, 0.7152, 0.0722])
@@ -49,3 +49,12 @@ def srgb8_to_linear(codes):
     if codes.dtype != np.uint8:
         raise ParameterError(f"srgb8_to_linear takes uint8 codes, got {codes.dtype}")
     return _srgb8_table()[codes]
+
+
+def decode_srgb_codes(codes):
+    """sRGB codes in [0, 255] (vertex colours, texture pixels) to linear float32: uint8 through
+    :func:`srgb8_to_linear`'s table, any other dtype as ``f32(srgb_to_linear(code / 255))``."""
+    codes = np.asarray(codes)
+    if codes.dtype == np.uint8:
+        return srgb8_to_linear(codes)
+    return srgb_to_linear(codes.astype(np.float64) / 255.0).astype(np.float32)

@@ -243,21 +243,21 @@ _owner_cache = OrderedDict()
 _owner_lock = threading.Lock()
 
 
-def _cached_owners(probe, n):
-    """(solid angles, owners) of every texel (row-major) for n Fibonacci lights, from the cache
-    when a probe of the same geometry was sampled into n lights before, else computed and kept;
+def _cached_owners(probe, directions):
+    """(solid angles, owners) of every texel (row-major) for the n Fibonacci ``directions``, from
+    the cache when a probe of the same geometry was sampled into n lights before, else computed and kept;
     None for a probe of more than OWNER_CACHE_TEXELS texels.  Never handed out (a caller could
     write into them); left writeable, because a read-only array is another Numba type and would
     compile the binning kernel a second time."""
     if probe.height * probe.width > OWNER_CACHE_TEXELS:
         return None
-    key = (probe.layout, probe.height, probe.width, probe.rotation, n)
+    key = (probe.layout, probe.height, probe.width, probe.rotation, len(directions))
     with _owner_lock:
         hit = _owner_cache.get(key)
         if hit is not None:
             _owner_cache.move_to_end(key)
             return hit
-    bands = list(owner_bands(probe, fibonacci_directions(n)))
+    bands = list(owner_bands(probe, directions))
     kept = (np.concatenate([band[2] for band in bands]), np.concatenate([band[3] for band in bands]))
     with _owner_lock:
         _owner_cache[key] = kept
@@ -297,15 +297,16 @@ def sample_probe(probe, n):
     """
     check_probe(probe)
     n = _check_count(n)
-    kept = _cached_owners(probe, n)  # the geometry's part, kept for the next frame
+    directions = fibonacci_directions(n)
+    kept = _cached_owners(probe, directions)  # the geometry's part, kept for the next frame
     if kept is not None:
         irradiance = binned_integrals(kept[1], probe.radiance.reshape(-1, 3), kept[0], n)
     else:  # a large probe: band by band, the same texels in the same order
         sums = BinnedSums(n)
-        for start, stop, omega, owner in owner_bands(probe, fibonacci_directions(n)):
+        for start, stop, omega, owner in owner_bands(probe, directions):
             sums.add(owner, probe.radiance[start:stop].reshape(-1, 3), omega)
         irradiance = sums.result()
-    return Lights(fibonacci_directions(n), irradiance)
+    return Lights(directions, irradiance)
 
 
 __all__ = ["Lights", "MAX_LIGHTS", "fibonacci_directions", "sample_probe", "texel_owners"]

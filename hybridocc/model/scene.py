@@ -34,7 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from .._validate import check_path, check_real
-from ..colour import srgb8_to_linear, srgb_to_linear
+from ..colour import decode_srgb_codes
 from ..errors import HybridoccWarning, InputFileError, SceneError
 from .crease import crease_split
 from .scene_files import check_scene_file
@@ -359,10 +359,7 @@ def _mesh_albedo(mesh, count):
         rgb = None
     if rgb is None or len(rgb) != count:
         return np.full((count, 3), DEFAULT_ALBEDO, np.float32)
-    rgb = np.asarray(rgb)
-    if rgb.dtype == np.uint8:  # what trimesh gives: the 256-entry table
-        return srgb8_to_linear(rgb)
-    return srgb_to_linear(rgb.astype(np.float64) / 255.0).astype(np.float32)
+    return decode_srgb_codes(rgb)  # trimesh gives uint8: the 256-entry table
 
 
 def concatenate_parts(parts, name):

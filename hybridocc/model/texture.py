@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..colour import srgb8_to_linear, srgb_to_linear
+from ..colour import decode_srgb_codes
 from ..errors import SceneError
 
 #: wrap mode names and their kernel codes; the glTF sampler constants map onto them
@@ -50,7 +50,4 @@ def texture_from_srgb8(pixels, wrap_s="repeat", wrap_t="repeat"):
         p = p[..., None]
     if p.shape[2] < 3:
         p = np.repeat(p[..., :1], 3, axis=2)
-    rgb = p[..., :3]
-    if rgb.dtype == np.uint8:  # what files give: the 256-entry table
-        return Texture(srgb8_to_linear(rgb), wrap_s, wrap_t)
-    return Texture(srgb_to_linear(rgb.astype(np.float64) / 255.0).astype(np.float32), wrap_s, wrap_t)
+    return Texture(decode_srgb_codes(p[..., :3]), wrap_s, wrap_t)
