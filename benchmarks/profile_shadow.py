@@ -4,7 +4,7 @@ Stages: the ``timings`` of :func:`hybridocc.render` (default scene, 640 x 480, 1
 samples, ``--lights`` lights, ``--resolution``^2 maps), fastest of ``--repeats`` frames.
 
 Shadow-map pass: the shadow kernel run with its ``phase`` argument stopping every triangle
-after one phase (hybridocc.stages._raster_kernels.PHASE_*), on the same batches as a frame:
+after one phase (hybridocc.stages._shadow_kernels.PHASE_*), on the same batches as a frame:
 
 * set-up: every triangle's corners transformed and snapped, its box, area, edge functions and
   depth slopes into records, SETUP_CHUNK triangles at a time (the vectorised loop), no texel visited;
@@ -47,17 +47,17 @@ def stage_times(lights, resolution, repeats):
 
 def shadow_phases(lights, resolution, repeats):
     import hybridocc as ho
-    from hybridocc.stages import _raster_kernels as K
+    from hybridocc.stages import _raster_kernels as C, _shadow_kernels as S
     from hybridocc.stages.shadow import default_batch_size, fit_light_frames
 
     scene = ho.default_scene()
     frames = fit_light_frames(ho.sample_probe(ho.default_probe(), lights).directions, scene.bounds, resolution)
     batch = default_batch_size(resolution, lights)
-    K.drawable_triangles(scene.vertices, scene.faces)  # compile or load from the cache
+    S.drawable_triangles(scene.vertices, scene.faces)  # compile or load from the cache
     start = time.perf_counter()
-    corners = K.triangle_corners(scene.vertices, K.drawable_triangles(scene.vertices, scene.faces))
+    corners = S.triangle_corners(scene.vertices, S.drawable_triangles(scene.vertices, scene.faces))
     per_frame = time.perf_counter() - start
-    phases = {"set-up": K.PHASE_SETUP, "sort": K.PHASE_SORT, "full": K.PHASE_FULL, "kernel": None}
+    phases = {"set-up": S.PHASE_SETUP, "sort": S.PHASE_SORT, "full": S.PHASE_FULL, "kernel": None}
     matrices = [np.ascontiguousarray(frames.matrices[s:s + batch]) for s in range(0, lights, batch)]
     maps = np.ones((batch, resolution, resolution), np.float32)
     checks = np.empty(batch, np.int64)
@@ -68,10 +68,10 @@ def shadow_phases(lights, resolution, repeats):
             for m in matrices:
                 start, start_cpu = time.perf_counter(), cpu_seconds()
                 if phase is None:  # the production kernel
-                    K.draw_depth_maps(corners, m, np.arange(len(m)), K.worker_count(len(m)), K.FILL_TOP_LEFT,
-                                      K.FLOAT_EXACT_SNAP, maps[:len(m)])
+                    S.draw_depth_maps(corners, m, np.arange(len(m)), S.worker_count(len(m)), C.FILL_TOP_LEFT,
+                                      S.FLOAT_EXACT_SNAP, maps[:len(m)])
                 else:
-                    K.profile_depth_maps(corners, m, np.arange(len(m)), K.worker_count(len(m)), K.FILL_TOP_LEFT,
+                    S.profile_depth_maps(corners, m, np.arange(len(m)), S.worker_count(len(m)), C.FILL_TOP_LEFT,
                                          maps[:len(m)], phase, checks[:len(m)])
                 elapsed += time.perf_counter() - start
                 cpu += cpu_seconds() - start_cpu

@@ -27,11 +27,11 @@ _EXPORTS = {
     **dict.fromkeys(["HybridoccError", "InputFileError", "ParameterError", "ProbeError", "ResourceError",
                      "SceneError", "NonFiniteError", "TruthDependencyError", "DistDependencyError",
                      "HybridoccWarning"], "errors"),
-    "write_animation": "formats.animation", "load_export": "formats.oracle", "read_render": "formats.render",
+    "write_animation": "formats.animation", "load_export": "formats.export", "read_render": "formats.render",
     "write_render": "formats.render", "write_truth": "formats.truth",
     "Camera": "model.camera", "frame_bounds": "model.camera",
-    **dict.fromkeys(["Lights", "fibonacci_directions", "sample_probe"], "model.lights"),
-    **dict.fromkeys(["Probe", "default_probe", "load_probe", "probe_integral", "uniform_probe"], "model.probe"),
+    "Lights": "model.lights",
+    **dict.fromkeys(["Probe", "default_probe", "load_probe", "uniform_probe"], "model.probe"),
     "Scene": "model.scene", "load_scene": "model.scene",
     **dict.fromkeys(["Comparison", "Tolerance", "compare"], "oracle.compare"),
     **dict.fromkeys(["LAYERS", "OUTPUT_FORMAT_VERSION", "RenderResult", "RenderSettings", "combine", "render"],
@@ -39,6 +39,7 @@ _EXPORTS = {
     "default_scene": "scenes", "get_scene": "scenes", "GBuffer": "stages.raster", "rasterize": "stages.raster",
     "shade_global": "stages.shading", "fit_light_frames": "stages.shadow", "render_shadow_maps": "stages.shadow",
     "compute_ssao": "stages.ssao", "filter_ao": "stages.ssao",
+    **dict.fromkeys(["fibonacci_directions", "probe_integral", "sample_probe"], "stages.sampling"),
     **dict.fromkeys(["TruthResult", "TruthSettings", "render_truth"], "truth"),
 }
 #: public submodules reachable as attributes

@@ -8,16 +8,19 @@ probe, the background layer's probe lookup and the sRGB decoding table -- are co
 instead, element by element, so they depend only on the platform's libm
 (docs/reproducibility.md).  The render's per-pixel kernels use no transcendental at all.
 
-Small arrays go through Python's ``math``; from LARGE elements on, a Numba loop calls the same
-libm functions (scalar calls: no fastmath, and LLVM has no vector library to swap them for --
-unless Intel's SVML is installed, which Numba would use for such loops, so then Python's
-``math`` serves every size).  Both give libm's bits: IEEE special cases as C defines them
-(``pow`` of a negative base NaN, overflow inf), never a Python exception.
+Small arrays go through Python's ``math``; from LARGE elements on, a Numba loop (with
+:mod:`hybridocc._jit`'s flags, like every kernel) calls the same libm functions (scalar calls:
+no fastmath, and LLVM has no vector library to swap them for -- unless Intel's SVML is
+installed, which Numba would use for such loops, so then Python's ``math`` serves every size).
+Both give libm's bits: IEEE special cases as C defines them (``pow`` of a negative base NaN,
+overflow inf), never a Python exception.
 """
 import math
 
 import numba
 import numpy as np
+
+from ._jit import ngjit
 
 #: from this many elements on, the Numba loops (their one-time compile pays off)
 LARGE = 4096
@@ -36,14 +39,14 @@ def _pow(x, y):
         return math.copysign(math.inf, x) if odd else math.inf
 
 
-@numba.njit(nogil=True, cache=True, fastmath=False)
+@ngjit
 def _unary_loop(code, x, out):
     for i in range(out.size):
         v = x[i]
         out[i] = math.sin(v) if code == 0 else (math.cos(v) if code == 1 else math.tan(v))
 
 
-@numba.njit(nogil=True, cache=True, fastmath=False)
+@ngjit
 def _binary_loop(code, y, x, out):
     for i in range(out.size):
         out[i] = math.atan2(y[i], x[i]) if code == 0 else math.pow(y[i], x[i])

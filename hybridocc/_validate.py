@@ -5,7 +5,9 @@
 * **reals** (:func:`check_real`): an int, float or NumPy number that is finite; bools and strings
   are refused;
 * **seeds** (:func:`check_seed`): integers in [0, 2**63 - 1];
-* **choices** (:func:`check_choice`): one of a fixed set of strings.
+* **choices** (:func:`check_choice`): one of a fixed set of strings;
+* **flags** (:func:`check_bool`): True or False (a NumPy bool too), never 0 or 1;
+* **names** (:func:`check_text`): a non-empty string.
 
 Every refusal is a :class:`~hybridocc.errors.ParameterError` whose one-line message names the
 parameter, the rule and the value given.  Each checker returns the value converted (``int`` or
@@ -19,8 +21,8 @@ import numpy as np
 
 from .errors import ParameterError
 
-__all__ = ["SEED_MAX", "MAX_IMAGE_SIDE", "check_vector", "check_path", "check_image_size", "check_int", "check_real", "check_seed", "check_choice", "check_optional_int",
-           "check_optional_real"]
+__all__ = ["SEED_MAX", "MAX_IMAGE_SIDE", "check_vector", "check_path", "check_image_size", "check_int", "check_real",
+           "check_seed", "check_choice", "check_bool", "check_text", "check_optional_int", "check_optional_real"]
 
 #: largest seed: seeds are hashed as non-negative int64 words
 SEED_MAX = 2**63 - 1
@@ -90,6 +92,20 @@ def check_choice(name, value, choices):
     """``value`` if it is one of ``choices`` (strings), else ParameterError listing them."""
     if not isinstance(value, str) or value not in choices:
         raise ParameterError(f"{name} must be one of {', '.join(map(repr, choices))}, got {value!r}")
+    return value
+
+
+def check_bool(name, value):
+    """``value`` as a Python bool (True, False or a NumPy bool; not 0 or 1), else ParameterError."""
+    if not isinstance(value, (bool, np.bool_)):
+        raise ParameterError(f"{name} must be True or False, got {value!r}")
+    return bool(value)
+
+
+def check_text(name, value):
+    """``value`` if it is a non-empty str, else ParameterError."""
+    if not isinstance(value, str) or not value:
+        raise ParameterError(f"{name} must be a non-empty string, got {value!r}")
     return value
 
 

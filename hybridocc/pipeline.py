@@ -12,25 +12,20 @@
 exported and compared on its own.  The library prints nothing; pass ``progress`` to hear
 about the long stages.
 """
-import os
-import time
 import warnings
-from dataclasses import asdict, dataclass, field, fields, replace
+from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from ._validate import (check_choice, check_path, check_image_size, check_int, check_optional_int, check_optional_real, check_real,
+from ._validate import (check_bool, check_choice, check_image_size, check_int, check_optional_int, check_optional_real, check_real,
                         check_seed)
 from ._version import __version__
 from .errors import HybridoccWarning, ParameterError, ResourceError
-from .io import file_digest
-from .model.camera import Camera, frame_bounds
+from .inputs import apply_overrides, available_memory, resolve_lights, resolve_view, result_repr, stopwatch
 from .model.background import probe_background
-from .model.camera_spec import CameraSpec
-from .model.lights import MAX_LIGHTS, Lights, sample_probe
-from .model.probe import Probe, default_probe, load_probe
+from .model.camera import Camera
+from .model.lights import MAX_LIGHTS, Lights
 from .model.scene import DEFAULT_CREASE_ANGLE, Scene
-from .scenes import BUILTIN_SCENES, get_scene
 from .stages.raster import FILL_RULES, rasterize
 from .stages.shading import shade_global
 from .stages.shadow import MAX_SHADOW_RESOLUTION, default_batch_size
@@ -114,8 +109,7 @@ class RenderSettings:
         check_optional_int("shadow_batch_size", self.shadow_batch_size, 1, MAX_LIGHTS)
         check_real("probe_rotation", self.probe_rotation)
         check_real("crease_angle", self.crease_angle, 0.0, 180.0)
-        if not isinstance(self.background, (bool, np.bool_)):
-            raise ParameterError(f"background must be True or False, got {self.background!r}")
+        check_bool("background", self.background)
         supersample_value(self.supersample)
 
     def global_pass_options(self):
@@ -154,14 +148,6 @@ class RenderResult:
         return result_repr(self)
 
 
-def result_repr(result):
-    """``Name(WxH, buffers=[...], lights=N, total=S s)``: a short repr of a render-like result."""
-    total = sum(v for k, v in result.timings.items() if "." not in k)
-    lights = "None" if result.lights is None else len(result.lights)
-    return (f"{type(result).__name__}({result.camera.width}x{result.camera.height}, buffers={list(result.buffers)}, "
-            f"lights={lights}, total={total:.2f} s)")
-
-
 def estimate_memory(settings, scene, camera=None):
     """Bytes a render with these sizes needs at its peak (an upper estimate)."""
     w, h = (camera.width, camera.height) if camera is not None else (settings.width, settings.height)
@@ -171,152 +157,6 @@ def estimate_memory(settings, scene, camera=None):
     maps = batch * 4 * settings.shadow_resolution**2
     per_thread_scene = 40 * len(scene.vertices) * 2  # transformed + snapped vertices, one per thread
     return pixels * per_pixel + maps + per_thread_scene + 64 * 2**20
-
-
-def available_memory():
-    """Bytes of memory available to this process (MemAvailable, else physical memory)."""
-    try:
-        with open("/proc/meminfo") as f:
-            for line in f:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except OSError:
-        pass
-    return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
-
-
-def resolve_scene(scene, crease_angle=DEFAULT_CREASE_ANGLE):
-    """``(Scene, description)`` from a Scene, a built-in name or a mesh path (loaded with
-    ``crease_angle``)."""
-    if isinstance(scene, Scene):
-        info = {"source": "array"}
-    elif str(scene) in BUILTIN_SCENES:
-        info = {"source": f"builtin:{scene}"}
-    else:
-        info = {"source": check_path("scene (a Scene, a built-in name or a mesh file path)", scene)}
-    resolved = get_scene(scene, crease_angle=crease_angle)
-    if not info["source"].startswith(("array", "builtin:")):
-        info["file_sha256"] = file_digest(info["source"])
-        info["absolute_path"] = os.path.abspath(info["source"])
-    info.update(name=resolved.name, triangles=int(resolved.triangle_count), vertices=int(len(resolved.vertices)),
-                geometry_sha256=resolved.digest())
-    return resolved, info
-
-
-def read_probe(probe, layout="auto"):
-    """``(Probe, description)`` from None (the built-in default), a Probe, or an EXR / RGBE /
-    PFM path (read with ``layout``), not turned; the description names the source only
-    (:func:`turn_probe` completes it)."""
-    if probe is None:
-        return default_probe(), {"source": "builtin:default"}
-    if isinstance(probe, Probe):
-        return probe, {"source": "array"}
-    if isinstance(probe, (str, os.PathLike)):
-        return load_probe(probe, layout=layout), {"source": os.fspath(probe), "file_sha256": file_digest(probe),
-                                                  "absolute_path": os.path.abspath(probe)}
-    raise ParameterError(f"probe must be a hybridocc.Probe, a probe file path or None, got {type(probe).__name__}"
-                         + (" (wrap an array in hybridocc.Probe(radiance, layout))" if isinstance(probe, np.ndarray) else ""))
-
-
-def turn_probe(read, rotation=0.0):
-    """``(Probe, description)`` of a :func:`read_probe` pair turned by a further ``rotation``
-    degrees about +Y; the description gains the layout, shape, radiance digest and the probe's
-    total ``rotation_deg``."""
-    resolved, info = read
-    digest = resolved.radiance_digest()  # kept by the probe, so every turned copy shares it
-    if rotation:
-        resolved = resolved.rotated(rotation)
-    return resolved, dict(info, layout=resolved.layout, shape=list(resolved.radiance.shape), radiance_sha256=digest,
-                          rotation_deg=resolved.rotation)
-
-
-def resolve_probe(probe, layout="auto", rotation=0.0):
-    """``(Probe, description)`` from None (the built-in default), a Probe, or an EXR / RGBE /
-    PFM path (read with ``layout``), turned by a further ``rotation`` degrees about +Y; the
-    description records the probe's total ``rotation_deg``."""
-    return turn_probe(read_probe(probe, layout), rotation)
-
-
-def resolve_lights(probe, light_list, n_lights, layout="auto", *, sample=True, rotation=0.0, background=False,
-                   read=None):
-    """``(probe, lights, description)``: the one rule for where a render's lights come from.
-
-    An explicit ``light_list`` (a :class:`Lights`) is used as it is, and the probe is not read
-    (returned as None) -- unless a ``background`` layer is asked for: then the probe is still
-    resolved and turned, only to be shown (its description under ``background_probe``), and
-    it must be given (None: ParameterError, nothing to show).  Otherwise the probe is resolved
-    (:func:`resolve_probe`) and, when ``sample`` is true, sampled into ``n_lights`` lights
-    (``sample=False`` -- the truth's level "probe" -- returns the probe and lights None).
-    ``rotation`` turns the probe (degrees about +Y) before it is sampled or shown.  ``read``:
-    the probe's :func:`read_probe` pair, when the caller has read it already.
-    """
-    if light_list is not None and sample:
-        if not isinstance(light_list, Lights):
-            raise ParameterError(f"light_list must be a hybridocc.Lights, got {type(light_list).__name__}")
-        if not background:
-            return None, light_list, {"source": "explicit light list"}
-        if probe is None:
-            raise ParameterError("background needs a probe to show; with an explicit light list, give the probe too")
-        shown, info = turn_probe(read or read_probe(probe, layout), rotation)
-        return shown, light_list, {"source": "explicit light list", "background_probe": info}
-    probe, info = turn_probe(read or read_probe(probe, layout), rotation)
-    return probe, (sample_probe(probe, n_lights) if sample else None), info
-
-
-def apply_overrides(settings, settings_class, overrides):
-    """``settings`` (default ``settings_class()``) with keyword ``overrides`` replacing fields."""
-    if settings is not None and not isinstance(settings, settings_class):
-        raise ParameterError(f"settings must be a hybridocc.{settings_class.__name__}, got {type(settings).__name__}")
-    known = {f.name for f in fields(settings_class)}
-    unknown = sorted(set(overrides) - known)
-    if unknown:
-        raise ParameterError(f"unknown {settings_class.__name__} parameter(s) {', '.join(unknown)}; "
-                             f"known: {', '.join(sorted(known))}")
-    return replace(settings or settings_class(), **overrides)
-
-
-def stopwatch(timings):
-    """A ``lap(stage)`` function recording into ``timings`` the seconds since the previous lap."""
-    clock = [time.perf_counter()]
-
-    def lap(stage):
-        now = time.perf_counter()
-        timings[stage] = now - clock[0]
-        clock[0] = now
-
-    return lap
-
-
-def resolve_camera(camera, settings, bounds, source=None):
-    """``(Camera, settings)``: the one rule for a render's camera and image size.
-
-    None frames ``bounds`` at the settings' size; a :class:`CameraSpec` is resolved at that
-    size (:meth:`CameraSpec.resolve`; ``source`` is the scene file, for ``gltf``).  A given
-    :class:`Camera` carries its own size: the settings' width and height must equal it or be
-    left at their defaults, and the returned settings hold the camera's size (so the manifest
-    records the image size that was rendered); any other pair is a ParameterError.
-    """
-    if camera is None:
-        return frame_bounds(bounds, settings.width, settings.height), settings
-    if isinstance(camera, CameraSpec):
-        return camera.resolve(bounds, settings.width, settings.height, source=source), settings
-    if not isinstance(camera, Camera):
-        raise ParameterError(f"camera must be a hybridocc.Camera, got {type(camera).__name__}")
-    asked, default = (settings.width, settings.height), (type(settings)().width, type(settings)().height)
-    if asked != (camera.width, camera.height):
-        if asked != default:
-            raise ParameterError(f"the camera is {camera.width} x {camera.height} but width, height ask for "
-                                 f"{asked[0]} x {asked[1]}; pass the camera's size or camera.with_size(...)")
-        settings = replace(settings, width=camera.width, height=camera.height)
-    return camera, settings
-
-
-def resolve_view(scene, camera, settings):
-    """``(Scene, inputs, Camera, settings)``: the resolved scene, ``{"scene": description}``,
-    the camera and settings of :func:`resolve_camera`."""
-    scene, scene_info = resolve_scene(scene, getattr(settings, "crease_angle", DEFAULT_CREASE_ANGLE))
-    camera, settings = resolve_camera(camera, settings, scene.bounds, scene_info["source"])
-    return scene, {"scene": scene_info}, camera, settings
 
 
 def render(scene="default", probe=None, *, settings=None, camera=None, light_list=None, probe_layout="auto",

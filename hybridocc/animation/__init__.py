@@ -14,7 +14,7 @@ is that setting's contract (docs/animation.md):
   (:func:`load_mesh_sequence`).  The built-in animations live in
   :mod:`hybridocc.animation.builtin` (``flag``, ``tube``).
 * :func:`iter_render_animation` / :func:`render_animation` sample the light probe **once**
-  (:func:`hybridocc.model.lights.sample_probe`) and then call :func:`hybridocc.pipeline.render`
+  (:func:`hybridocc.stages.sampling.sample_probe`) and then call :func:`hybridocc.pipeline.render`
   for each frame with that light list, one fixed camera and one set of settings.  Frame
   ``k`` of an animation is therefore bit-identical to ``render(animation.frame(k),
   light_list=lights, camera=camera, settings=settings)`` (the ``lights``, ``camera`` and

@@ -4,7 +4,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._validate import check_int, check_real
+from .._validate import check_int, check_optional_real, check_real, check_text
 from ..errors import ParameterError, SceneError
 from ..model.camera import matmul
 from ..model.scene import concatenate_parts, mesh_part, normalize_or_up, vertex_normals
@@ -17,7 +17,8 @@ MAX_FPS = 1000.0
 MIN_FPS = 0.01
 
 
-def _check_fps(fps):
+def check_fps(fps):
+    """Frames per second as a float in [MIN_FPS, MAX_FPS]."""
     return check_real("fps", fps, MIN_FPS, MAX_FPS)
 
 
@@ -34,7 +35,8 @@ def _union_bounds(boxes):
     return np.stack([boxes[:, 0].min(axis=0), boxes[:, 1].max(axis=0)])
 
 
-def _diagonal(bounds):
+def bounds_diagonal(bounds):
+    """Length of the diagonal of ``bounds`` (2, 3), a float."""
     d = bounds[1] - bounds[0]
     return float(np.sqrt((d[0] * d[0] + d[1] * d[1]) + d[2] * d[2]))  # RenderSettings.ssao_radius_for's order
 
@@ -61,19 +63,14 @@ class Animation:
     source = None
 
     def __init__(self, name="animation", *, fps=DEFAULT_FPS, frame_count=None, period_s=None):
-        if not isinstance(name, str) or not name:
-            raise ParameterError(f"animation name must be a non-empty string, got {name!r}")
-        self.name = name
-        self.fps = _check_fps(fps)
+        self.name = check_text("animation name", name)
+        self.fps = check_fps(fps)
         if frame_count is not None:
             frame_count = _check_index(frame_count, "frame_count")
             if frame_count < 1:
                 raise ParameterError("an animation needs at least one frame (frame_count >= 1)")
         self.frame_count = frame_count
-        if period_s is not None and not (isinstance(period_s, (int, float)) and math.isfinite(period_s)
-                                         and period_s > 0):
-            raise ParameterError(f"period_s must be a positive finite number or None, got {period_s!r}")
-        self.period_s = None if period_s is None else float(period_s)
+        self.period_s = check_optional_real("period_s", period_s, 0.0, lo_open=True)
 
     def __repr__(self):
         count = "unbounded" if self.frame_count is None else _plural(self.frame_count, "frame")

@@ -7,10 +7,11 @@ from ..io import file_digest
 from ..model.camera import Camera, frame_bounds
 from ..model.camera_spec import CameraSpec
 from ..model.scene import DEFAULT_CREASE_ANGLE, load_scene
-from ..pipeline import RenderSettings, apply_overrides, read_probe, render, resolve_camera, resolve_lights
+from ..inputs import apply_overrides, read_probe, resolve_camera, resolve_lights
+from ..pipeline import RenderSettings, render
 from .builtin import get_animation
 from .sequences import SEQUENCE_CREASE_ANGLE
-from .model import Animation, _diagonal
+from .model import Animation, bounds_diagonal
 
 
 def frame_from_inputs(inputs):
@@ -111,7 +112,7 @@ def iter_render_animation(animation, probe=None, *, frames=None, settings=None, 
             first = sources[indices[0]] if sources is not None else None
             camera, settings = resolve_camera(camera, settings, union, first)
         if settings.ssao_radius is None:
-            settings = replace(settings, ssao_radius=0.03 * _diagonal(union))
+            settings = replace(settings, ssao_radius=0.03 * bounds_diagonal(union))
 
     def frames_iter():
         for position, k in enumerate(indices):

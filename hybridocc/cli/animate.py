@@ -3,8 +3,8 @@ import sys
 import time
 
 from ..animation import BUILTIN_ANIMATIONS, DEFAULT_FPS, get_animation, iter_render_animation
-from ..animation.model import _check_fps
-from ..formats.animation import ANIMATION_MANIFEST_NAME, PREVIEW_NAME, PREVIEWS, _check_out_dir, write_animation
+from ..animation.model import check_fps
+from ..formats.animation import ANIMATION_MANIFEST_NAME, PREVIEW_NAME, PREVIEWS, check_out_dir, write_animation
 from ..io import check_output_dir
 from ._commands import COMMANDS
 from ._options import (add_picture_options, add_settings_options, camera_from_args, default_out, exposure_from_args,
@@ -42,8 +42,8 @@ def run(args):
     input is checked and the first frame rendered before anything is written.
     """
     settings, camera, exposure = settings_from_args(args), camera_from_args(args), exposure_from_args(args)
-    fps = _check_fps(args.fps)
-    out_dir = check_output_dir(_check_out_dir(args.out))
+    fps = check_fps(args.fps)
+    out_dir = check_output_dir(check_out_dir(args.out))
     animation = get_animation(args.scene, fps=fps)
     frames = animation.frame_indices(args.frames)
     compile_note(args.quiet)

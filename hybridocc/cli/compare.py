@@ -1,7 +1,8 @@
 """``hybridocc compare REF CANDIDATE``: the figures of every layer; exit 0 pass, 1 fail, 2 bad input."""
 from ..errors import ParameterError
 from ..io import write_json, write_png
-from ..oracle.compare import compare, load_layers
+from ..formats.layers import load_layers
+from ..oracle.compare import compare
 from ._commands import COMMANDS
 
 

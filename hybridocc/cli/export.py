@@ -2,7 +2,7 @@
 import os
 import sys
 
-from ..formats.oracle import ORACLE_NAME, export
+from ..formats.export import ORACLE_NAME, export
 from ..io import check_output_dir
 from ._commands import COMMANDS
 from ._options import (add_picture_options, add_render_options, camera_from_args, default_out, exposure_from_args,

@@ -8,7 +8,7 @@ import numpy as np
 from PIL import Image
 
 from .._validate import check_real
-from ..animation.model import DEFAULT_FPS, _check_fps
+from ..animation.model import DEFAULT_FPS, check_fps
 from ..errors import InputFileError, ParameterError
 from ..io import (DEFAULT_EXPOSURE_EV, atomic_output_dir, auto_exposure, buffer_digest, preview_description,
                   tonemap_srgb, write_json)
@@ -33,7 +33,8 @@ def _frame_seconds(timings):
     return float(sum(v for k, v in timings.items() if "." not in k))  # "global.*" are parts of "global"
 
 
-def _check_out_dir(out_dir):
+def check_out_dir(out_dir):
+    """``out_dir`` as a str, refused when it exists and is not a directory."""
     out_dir = os.fspath(out_dir)
     if os.path.exists(out_dir) and not os.path.isdir(out_dir):
         raise InputFileError(f"{out_dir}: output directory path exists and is not a directory")
@@ -85,7 +86,7 @@ def write_animation(results, out_dir, *, preview="gif", fps=None, exposure=DEFAU
         raise ParameterError(f"preview must be one of {PREVIEWS}, got {preview!r}")
     preview = None if preview in (None, "none") else preview
     if fps is not None:
-        fps = _check_fps(fps)
+        fps = check_fps(fps)
     if exposure is not None:
         try:
             exposure = check_real("exposure", exposure, -64.0, 64.0)
@@ -93,7 +94,7 @@ def write_animation(results, out_dir, *, preview="gif", fps=None, exposure=DEFAU
             raise ParameterError(f"exposure must be a finite EV in [-64, 64] or None (automatic), got {exposure!r}") \
                 from None
     scale = None  # the GIF's one scale of an automatic exposure
-    out_dir = _check_out_dir(out_dir)
+    out_dir = check_out_dir(out_dir)
     entries, previews, first = [], _PreviewSpool(), None
     used = set()
     for position, result in enumerate(results):

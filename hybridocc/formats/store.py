@@ -43,7 +43,7 @@ from ..io import file_digest, read_exr, read_json, write_json
 from ..io.atomic import fsync_dir, write_bytes_atomic
 from ..pipeline import RenderSettings
 from ..truth import TruthSettings
-from .oracle import load_export
+from .export import load_export
 
 __all__ = ["STORE_FORMAT", "STORE_FORMAT_VERSION", "ENTRY_NAME", "Store", "StoreEntry", "entry_key",
            "canonical_json", "parse_entry_reference", "PARAMETER_ALIASES"]
@@ -92,7 +92,7 @@ def _pid_alive(pid):
 class StoreEntry:
     """One valid entry of a store: ``key``, ``path`` (its directory), ``meta`` (entry.json),
     ``method``, ``parameters``, ``digests``; ``settings`` and ``outputs`` (the buffers, read on
-    first use) so that it serves wherever an export (:class:`hybridocc.formats.oracle.Export`) does in
+    first use) so that it serves wherever an export (:class:`hybridocc.formats.export.Export`) does in
     :mod:`hybridocc.testing`; ``export`` (the Export of an entry of method ``export``)."""
 
     def __init__(self, path, meta):

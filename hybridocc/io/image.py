@@ -13,6 +13,7 @@ from fractions import Fraction
 import numpy as np
 from PIL import Image
 
+from .._validate import check_real
 from ..colour import luminance
 from ..errors import ParameterError
 from .atomic import write_bytes_atomic
@@ -166,10 +167,8 @@ def tonemap_srgb(rgb, *, exposure=None):
     x = _check_rgb(rgb, "tonemap_srgb")
     if exposure is None:
         exposure = _auto_exposure(x)
-    elif (isinstance(exposure, bool)
-          or not isinstance(exposure, (int, float, np.floating, np.integer))
-          or not math.isfinite(exposure) or exposure <= 0):
-        raise ParameterError(f"exposure must be a positive finite number, got {exposure!r}")
+    else:
+        exposure = check_real("exposure (a scale)", exposure, 0.0, lo_open=True)
     with np.errstate(over="ignore", invalid="ignore"):
         np.maximum(x, 0.0, out=x)
         x *= float(exposure)
@@ -214,9 +213,7 @@ def preview_srgb(rgb, exposure=DEFAULT_EXPOSURE_EV):
     """
     if exposure is None:
         return tonemap_srgb(rgb)
-    if isinstance(exposure, bool) or not isinstance(exposure, (int, float, np.floating, np.integer)) \
-            or not math.isfinite(exposure) or not -64.0 <= exposure <= 64.0:
-        raise ParameterError(f"exposure must be a finite EV in [-64, 64] or None (auto), got {exposure!r}")
+    exposure = check_real("exposure (an EV, or None for auto)", exposure, -64.0, 64.0)
     x = _check_rgb(rgb, "preview_srgb")
     np.maximum(x, 0.0, out=x)
     x *= exposure_scale(exposure)

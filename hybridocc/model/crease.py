@@ -26,7 +26,7 @@ import math
 
 import numpy as np
 
-from ..errors import ParameterError
+from .._validate import check_real
 from ._crease_orders import LEGACY_ORDERS, check_table
 
 __all__ = ["crease_split", "layout_key"]
@@ -109,9 +109,7 @@ def crease_split(mesh, angle_degrees, *, return_source=False):
         Also return ``source`` (V',) int64, the original vertex of each new one (so per-vertex
         data such as albedo follows: ``albedo[source]``).
     """
-    if isinstance(angle_degrees, bool) or not isinstance(angle_degrees, (int, float, np.integer, np.floating)) \
-            or not 0.0 < float(angle_degrees) < 180.0:
-        raise ParameterError(f"crease angle must be a number of degrees in (0, 180), got {angle_degrees!r}")
+    check_real("crease angle (degrees)", angle_degrees, 0.0, 180.0, lo_open=True, hi_open=True)
     vertices = np.asarray(mesh.vertices, np.float64)
     faces = np.asarray(mesh.faces, np.int64)
     parts = groups(vertices, faces, float(angle_degrees))

@@ -31,12 +31,12 @@ Conventions (docs/probe_and_lights.md):
   so a rotation by k whole columns gives bit for bit the directions of the image rolled by
   -k columns (``np.roll(radiance, -k, axis=1)``).  Solid angles do not change;
 * the probe's integral over the sphere is defined as ``sum(radiance * solid_angle)`` over texels
-  (:func:`probe_integral`): this quadrature, nothing else, is what the lights must conserve.
+  (:func:`hybridocc.stages.sampling.probe_integral`): this quadrature, nothing else, is what the lights must conserve.
 
 Transcendentals (sin, cos, and arctan2 in :func:`lookup`) go through the C library
 (:mod:`hybridocc._setup_math`), in float64, when directions or solid angles are built, when
 the default probe is built and when directions are looked up; every later step only adds and
-multiplies, and sums run in a fixed order (:func:`probe_integral`).
+multiplies, and sums run in a fixed order (:func:`hybridocc.stages.sampling.probe_integral`).
 """
 import operator
 import os
@@ -46,11 +46,10 @@ from functools import lru_cache
 import numpy as np
 
 from .. import _setup_math as smath
-from .._validate import check_path, check_real
+from .._validate import check_int, check_path, check_real
 from ..errors import InputFileError, ParameterError, ProbeError
 from ..io import buffer_digest, read_exr_channels, write_exr_channels
 from ..io.hdr import read_hdr_rgb, sniff_image_kind
-from . import _probe_kernels as _k
 
 LAYOUTS = ("latlong", "angular")
 MAX_PROBE_SIDE = 16384
@@ -327,70 +326,6 @@ def texel_solid_angles(probe, rows=None):
     return np.maximum(omega, 0.0)
 
 
-def binned_integrals(owner, radiance, omega, n_bins):
-    """Per-bin sums of ``radiance[i, c] * omega[i]`` over texels i with ``owner[i] == bin``.
-
-    One serial pass in texel order with Neumaier-compensated float64 accumulators
-    (:func:`hybridocc.model._probe_kernels.accumulate_bins`): the result is reproducible bit
-    for bit and accurate to a few ulps of each bin's sum.  ``owner[i] < 0`` skips texel i.
-
-    Parameters
-    ----------
-    owner : (M,) int64
-    radiance : (M, 3) float32
-    omega : (M,) float64
-    n_bins : int
-
-    Returns
-    -------
-    (n_bins, 3) float64
-    """
-    sums = BinnedSums(n_bins)
-    sums.add(owner, radiance, omega)
-    return sums.result()
-
-
-class BinnedSums:
-    """:func:`binned_integrals` over texels that come in parts (bands of rows, in order): the
-    same pass and the same bits as one call over all of them."""
-
-    def __init__(self, n_bins):
-        self._total = np.zeros((n_bins, 3), np.float64)
-        self._comp = np.zeros((n_bins, 3), np.float64)  # the running compensation
-
-    def add(self, owner, radiance, omega):
-        """The next texels: owner (M,) int64, radiance (M, 3) float32, omega (M,) float64."""
-        _k.accumulate_bins(np.ascontiguousarray(owner, np.int64), np.ascontiguousarray(radiance),
-                           np.ascontiguousarray(omega), self._total, self._comp)
-
-    def result(self):
-        """(n_bins, 3) float64: each bin's sum with its compensation added."""
-        return self._total + self._comp
-
-
-def probe_integral(probe):
-    """The probe's integral over the sphere, ``sum(radiance * solid_angle)``, per channel.
-
-    One serial pass in row-major texel order with compensated float64 summation
-    (:func:`binned_integrals`), so the result is reproducible bit for bit and accurate to a
-    few ulps.
-
-    Parameters
-    ----------
-    probe : Probe
-
-    Returns
-    -------
-    (3,) float64
-        In probe radiance units times steradians: the irradiance a surface facing a single
-        direction would receive if all of the probe's light came from that direction.
-    """
-    check_probe(probe)
-    omega = texel_solid_angles(probe).ravel()
-    owner = np.zeros(omega.size, dtype=np.int64)
-    return binned_integrals(owner, probe.radiance.reshape(-1, 3), omega, 1)[0]
-
-
 def lookup(probe, directions):
     """Probe radiance along ``directions``, nearest texel (no filtering).
 
@@ -456,9 +391,7 @@ def lookup(probe, directions):
 # built-in probes
 
 def _check_latlong_width(width, minimum):
-    if isinstance(width, bool) or not isinstance(width, (int, np.integer)):
-        raise ParameterError(f"probe width must be an integer, got {width!r}")
-    width = int(width)
+    width = check_int("probe width", width)
     if width % 2 or not (minimum <= width <= MAX_PROBE_SIDE):
         raise ParameterError(f"probe width must be even and in [{minimum}, {MAX_PROBE_SIDE}], got {width}")
     return width

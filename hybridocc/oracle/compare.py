@@ -46,19 +46,18 @@ ones magenta.  Per-layer default tolerances are :data:`DEFAULT_TOLERANCES`
 """
 import dataclasses
 import math
-import os
 import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..errors import InputFileError, NonFiniteError, ParameterError
-from ..formats.store import parse_entry_reference
-from ..io import auto_exposure, encode_srgb8, read_exr, read_json, tonemap_srgb
+from .._validate import check_int, check_real
+from ..errors import NonFiniteError, ParameterError
 from ._window_match import window_matches
+from .pictures import heat_map
 
 __all__ = ["Tolerance", "DEFAULT_TOLERANCES", "default_tolerance", "Comparison", "NonFiniteError", "compare",
-           "ulp_distance", "diff_image", "preview_image", "load_layers"]
+           "ulp_distance", "diff_image"]
 
 #: SSIM settings of Wang et al. 2004 (scikit-image's recommendation to match the paper)
 SSIM_OPTIONS = dict(gaussian_weights=True, sigma=1.5, use_sample_covariance=False)
@@ -90,10 +89,7 @@ def _parse_data_range(value):
             value = float(text)
         except ValueError:
             raise ParameterError(f"data_range must be a number > 0 or 'pQ' (a percentile), got {value!r}") from None
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) or not (
-            math.isfinite(value) and value > 0):
-        raise ParameterError(f"data_range must be a finite number > 0 or 'pQ', got {value!r}")
-    return "value", float(value)
+    return "value", check_real("data_range (a number or 'pQ')", value, 0.0, lo_open=True)
 
 
 def _data_range(reference, spec):
@@ -143,10 +139,7 @@ class Tolerance:
     def __post_init__(self):
         for name in ("max_abs", "max_rel"):
             value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) or not (
-                    math.isfinite(value) and value >= 0):
-                raise ParameterError(f"{name} must be a finite number >= 0, got {value!r}")
-            object.__setattr__(self, name, float(value))
+            object.__setattr__(self, name, check_real(name, value, 0.0))
         for name, optional in (("max_ulp", True), ("position_tolerance", False)):
             value = getattr(self, name)
             if optional and value is None:
@@ -206,9 +199,7 @@ def default_tolerance(layer=None, *, ssao_samples=None):
     """
     tolerance = DEFAULT_TOLERANCES.get(layer, Tolerance())
     if layer == "ao_raw" and ssao_samples is not None:
-        if isinstance(ssao_samples, bool) or not isinstance(ssao_samples, (int, np.integer)) or ssao_samples < 1:
-            raise ParameterError(f"ssao_samples must be a positive integer, got {ssao_samples!r}")
-        tolerance = tolerance.replace(max_abs=2.0 / int(ssao_samples))
+        tolerance = tolerance.replace(max_abs=2.0 / check_int("ssao_samples", ssao_samples, 1))
     return tolerance
 
 
@@ -568,136 +559,10 @@ def _psnr_ssim(fa, fb, data_range):
     return psnr, ssim
 
 
-# --------------------------------------------------------------------------------------------
-# Images: heat map and previews
-# --------------------------------------------------------------------------------------------
-
-#: viridis at 0, 1/8, ..., 1 (sRGB, 8 bits), linearly interpolated in between
-VIRIDIS = np.array([[68, 1, 84], [71, 44, 122], [59, 82, 139], [44, 113, 142], [33, 145, 140],
-                    [39, 173, 129], [92, 200, 99], [170, 220, 50], [253, 231, 37]], np.float64)
-TOLERATED_COLOUR = (255, 160, 0)  # over the threshold, passed by the position tolerance
-FAILING_COLOUR = (255, 0, 0)
-NONFINITE_COLOUR = (255, 0, 255)
-
-
-def _ramp(x):
-    """viridis of x in [0, 1] (float64 array), uint8 (..., 3)."""
-    t = np.clip(x, 0.0, 1.0) * (len(VIRIDIS) - 1)
-    i = np.minimum(np.floor(t).astype(np.int64), len(VIRIDIS) - 2)
-    f = (t - i)[..., None]
-    return np.floor(VIRIDIS[i] * (1.0 - f) + VIRIDIS[i + 1] * f + 0.5).astype(np.uint8)
-
-
 def diff_image(comparison):
-    """Heat map of a :class:`Comparison`: (H, W, 3) uint8 sRGB.
-
-    Per pixel the largest channel's ``|error| / threshold`` through viridis from 0 (dark blue,
-    equal) to 1 (yellow, at the threshold); orange: over the threshold but passed by the
-    position tolerance; red: failing; magenta: NaN or Inf in the candidate.
-    """
+    """Heat map of a :class:`Comparison`: (H, W, 3) uint8 sRGB
+    (:func:`hybridocc.oracle.pictures.heat_map` of its masks and error ratio)."""
     if not isinstance(comparison, Comparison):
         raise ParameterError(f"diff_image needs a Comparison, got {type(comparison).__name__}")
-    ratio = comparison.error_ratio
-    image = _ramp(np.where(np.isfinite(ratio), ratio, 1.0))
-    image[comparison.over_threshold_mask & ~comparison.failing_mask] = TOLERATED_COLOUR
-    image[comparison.failing_mask] = FAILING_COLOUR
-    image[comparison.nonfinite_mask] = NONFINITE_COLOUR
-    return image
-
-
-_UNIT_LAYERS = ("ao", "ao_raw", "visibility")
-_COLOUR_LAYERS = ("albedo",)
-_HDR_LAYERS = ("final", "global")
-
-
-def preview_image(image, *, reference=None, layer=None):
-    """An 8-bit sRGB preview (H, W, 3) uint8 of a layer, scaled like its reference.
-
-    ``final``/``global`` (and unknown 3-channel float layers): :func:`hybridocc.io.tonemap_srgb`
-    with the reference's auto exposure, so result and reference previews are comparable;
-    ``albedo``: sRGB-encoded; ``normal``: ``(n + 1) / 2``; ``ao``, ``ao_raw``, ``visibility``:
-    the value as grey; anything else (depth, position, ids): the reference's [min, max]
-    mapped to [0, 1] per channel.  NaN and Inf are drawn magenta.
-    """
-    x = np.asarray(image)
-    if x.ndim not in (2, 3):
-        raise ParameterError(f"preview_image needs an (H, W) or (H, W, C) array, got shape {x.shape}")
-    ref = np.asarray(reference if reference is not None else image)
-    x3 = x.reshape(x.shape[0], x.shape[1], -1).astype(np.float64)
-    r3 = ref.reshape(ref.shape[0], ref.shape[1], -1).astype(np.float64)
-    bad = ~np.isfinite(x3).all(axis=2)
-    x3 = np.where(np.isfinite(x3), x3, 0.0)
-    r3 = np.where(np.isfinite(r3), r3, 0.0)
-    channels = x3.shape[2]
-    if channels == 3 and (layer in _HDR_LAYERS or (layer not in _COLOUR_LAYERS + ("normal", "position")
-                                                    and x.dtype.kind == "f")):
-        out = tonemap_srgb(x3, exposure=auto_exposure(r3))
-    elif channels == 3 and layer in _COLOUR_LAYERS:
-        out = encode_srgb8(x3)
-    elif channels == 3 and layer == "normal":
-        out = np.floor(np.clip((x3 + 1.0) * 0.5, 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
-    else:
-        if layer in _UNIT_LAYERS:
-            y = x3
-        else:
-            lo, hi = r3.min(axis=(0, 1)), r3.max(axis=(0, 1))
-            y = (x3 - lo) / np.where(hi > lo, hi - lo, 1.0)
-        y = np.floor(np.clip(y, 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
-        if channels == 1:
-            out = np.repeat(y, 3, axis=2)
-        elif channels == 2:
-            out = np.concatenate([y, np.zeros(y.shape[:2] + (1,), np.uint8)], axis=2)
-        else:
-            out = y[..., :3]
-    out = np.ascontiguousarray(out)
-    out[bad] = NONFINITE_COLOUR
-    return out
-
-
-# --------------------------------------------------------------------------------------------
-# Command line: hybridocc compare REF CANDIDATE
-# --------------------------------------------------------------------------------------------
-
-
-def load_layers(path):
-    """Layers of a render output or export directory, an EXR file or a .npy file.
-
-    Parameters
-    ----------
-    path : str or os.PathLike
-        A directory holding ``buffers.exr`` (``hybridocc render`` / ``hybridocc export``
-        output), an ``.exr`` file (:func:`hybridocc.io.read_exr`), a ``.npy`` file (one
-        array, usable as any single layer), or a store entry ``STORE#KEY`` (a key or unique
-        prefix) or ``STORE#name=value,...`` (:meth:`hybridocc.formats.store.Store.lookup`).
-
-    Returns
-    -------
-    layers : dict of str to numpy.ndarray
-        For a .npy file the single key is None.
-    settings : dict or None
-        The ``settings`` of the directory's ``manifest.json``, if there is one.
-    """
-    path = os.fspath(path)
-    settings = None
-    if not os.path.exists(path):  # a store entry, STORE#KEY or STORE#name=value,... (docs/sweep.md)
-        entry = parse_entry_reference(path)
-        if entry is not None:
-            store, key, query = entry
-            path = os.fspath(store.lookup(key, **query).path)
-    if os.path.isdir(path):
-        exr = os.path.join(path, "buffers.exr")
-        if not os.path.isfile(exr):
-            raise InputFileError(f"{path}: not a render output directory (no buffers.exr)")
-        manifest = os.path.join(path, "manifest.json")
-        if os.path.isfile(manifest):
-            settings = read_json(manifest).get("settings")
-        return read_exr(exr), settings
-    if not os.path.exists(path):
-        raise InputFileError(f"{path}: no such file or directory")
-    if path.lower().endswith(".npy"):
-        try:
-            array = np.load(path, allow_pickle=False)
-        except (OSError, ValueError) as exc:
-            raise InputFileError(f"{path}: cannot read as .npy ({exc})") from None
-        return {None: array}, None
-    return read_exr(path), None
+    return heat_map(comparison.error_ratio, comparison.over_threshold_mask, comparison.failing_mask,
+                    comparison.nonfinite_mask)

@@ -11,7 +11,7 @@ Contract (docs/oracle.md, "Testing"):
   for dtypes EXR cannot hold) into ``artifacts_dir`` and raises :class:`ReferenceMismatch`, an
   AssertionError whose message holds the figures and those paths.
 * Named configurations (:data:`CONFIGURATIONS`) and :func:`reference`: the export
-  (:func:`hybridocc.formats.oracle.export`) of a configuration, rendered on demand and cached under
+  (:func:`hybridocc.formats.export.export`) of a configuration, rendered on demand and cached under
   ``cache_dir/v<OUTPUT_FORMAT_VERSION>/<name>-<key>``, where the key is the SHA-256 of the
   configuration (scene, probe -- by content for files and arrays --, settings except the
   performance-only ``shadow_batch_size``, exported shadow maps) and the output-format version.
@@ -32,14 +32,15 @@ import numpy as np
 
 from .. import pipeline
 from ..errors import ParameterError
-from ..formats.oracle import Export, export, load_export
+from ..formats.export import Export, export, load_export
 from ..formats.store import Store
 from ..io import atomic_output_dir, buffer_digest, file_digest, write_exr, write_png
 from ..model.probe import Probe
 from ..model.scene import Scene
 from ..pipeline import RenderSettings
 from ..scenes import BUILTIN_SCENES
-from .compare import compare, preview_image
+from .compare import compare
+from .pictures import layer_preview
 
 __all__ = ["CONFIGURATIONS", "Configuration", "configuration", "Reference", "reference", "ReferenceMismatch",
            "assert_matches_reference", "write_artifacts", "reference_from_store"]
@@ -147,7 +148,7 @@ def configuration(name=None, *, scene=None, probe=None, probe_layout="auto", set
     settings : RenderSettings, optional
         Replaces the named configuration's settings; ``overrides`` then replace single fields.
     shadow_maps : optional
-        Shadow maps to export (see :func:`hybridocc.formats.oracle.export`).
+        Shadow maps to export (see :func:`hybridocc.formats.export.export`).
     """
     if isinstance(name, RenderSettings):
         name, settings = None, name
@@ -296,8 +297,8 @@ def write_artifacts(comparison, candidate, reference, directory, name):
     layer = comparison.layer
     files = {}
     with atomic_output_dir(directory) as staging:
-        for kind, image in (("result", preview_image(candidate, reference=reference, layer=layer)),
-                            ("reference", preview_image(reference, reference=reference, layer=layer)),
+        for kind, image in (("result", layer_preview(candidate, reference=reference, layer=layer)),
+                            ("reference", layer_preview(reference, reference=reference, layer=layer)),
                             ("diff", comparison.diff_image())):
             file = f"{name}.{kind}.png"
             write_png(staging.path(file), image)

@@ -8,7 +8,7 @@ import numpy as np
 from numba import prange
 
 from .._jit import hash_unit, ngjit, ngjit_distinct, ngjit_parallel
-from ._ssao_kernels import view_position
+from ._view_kernels import view_position
 
 HALF_TEXEL_DIAGONAL = 0.5 * np.sqrt(2.0)  # farthest a point lies from its texel's centre, in texels
 

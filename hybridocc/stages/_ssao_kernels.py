@@ -2,7 +2,7 @@
 
 Every kernel (the functions the public wrappers in :mod:`hybridocc.stages.ssao` call, after they have
 validated the input) takes C-contiguous arrays and scalars, writes into preallocated outputs
-and returns nothing; the helpers they share (view_depth, view_position, ...) return values.  All
+and returns nothing; the helpers they share (view_depth and view_position, from :mod:`._view_kernels`, ...) return values.  All
 arithmetic is float64 (no fastmath, so no reordering or contraction); outputs are stored as
 float32 (round to nearest).  ``prange`` runs only over image rows, and every pixel is computed
 by the same serial code whatever thread runs it, so the bits do not depend on thread count.
@@ -12,6 +12,7 @@ import numpy as np
 from numba import prange
 
 from .._jit import hash_unit, ngjit, ngjit_parallel
+from ._view_kernels import view_depth, view_position
 
 #: hash stream tags (ASCII "SAOK", "SAOR") put in the high 32 bits of the first counter word,
 #: so the kernel and rotation draws never share counters with each other or another stage
@@ -80,30 +81,6 @@ def generate_dither_rotations(seed, out):
             m[0, 0], m[0, 1], m[0, 2] = 1.0 - 2.0 * (yy + zz), 2.0 * (xy - wz), 2.0 * (xz + wy)
             m[1, 0], m[1, 1], m[1, 2] = 2.0 * (xy + wz), 1.0 - 2.0 * (xx + zz), 2.0 * (yz - wx)
             m[2, 0], m[2, 1], m[2, 2] = 2.0 * (xz - wy), 2.0 * (yz + wx), 1.0 - 2.0 * (xx + yy)
-
-
-@ngjit
-def view_depth(z_ndc, near, far):
-    """Linear view depth ``d = -z_view`` of an NDC depth; background (exactly 1.0) -> ``far``.
-
-    Same operations as :func:`hybridocc.model.camera.view_depth_from_ndc` (so the same bits) except
-    that the background is pinned to ``far`` exactly instead of ``near*far/(far-(far-near))``.
-    """
-    if z_ndc == 1.0:
-        return far
-    return near * far / (far - z_ndc * (far - near))
-
-
-@ngjit
-def view_position(row, col, z_ndc, width, height, p00, p11, near, far):
-    """View-space point of pixel (row, col): its centre ray through the inverse projection.
-
-    ``p00 = P[0, 0]`` and ``p11 = P[1, 1]`` of the camera's projection; returns (x, y, z).
-    """
-    d = view_depth(z_ndc, near, far)
-    x_ndc = 2.0 * (col + 0.5) / width - 1.0
-    y_ndc = 1.0 - 2.0 * (row + 0.5) / height  # window rows go down, NDC y goes up
-    return x_ndc * d / p00, y_ndc * d / p11, -d
 
 
 @ngjit_parallel

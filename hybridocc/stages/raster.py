@@ -34,10 +34,11 @@ from .._validate import check_int, float_array
 from ..errors import ParameterError
 from ..model.camera import Camera
 from ..model.scene import Scene
-from . import _raster_kernels as K
+from . import _gbuffer_kernels as K
+from ._raster_kernels import FILL_BOTTOM_RIGHT, FILL_TOP_LEFT
 
 DEFAULT_TILE_SIZE = K.DEFAULT_TILE_SIZE
-FILL_RULES = {"top-left": K.FILL_TOP_LEFT, "bottom-right": K.FILL_BOTTOM_RIGHT}
+FILL_RULES = {"top-left": FILL_TOP_LEFT, "bottom-right": FILL_BOTTOM_RIGHT}
 BACKGROUND_ID = -1
 CLEAR_DEPTH = 1.0
 

@@ -31,7 +31,7 @@ import numpy as np
 
 from .._validate import check_int
 from ..errors import ParameterError
-from . import _raster_kernels as K
+from . import _shadow_kernels as K
 from .raster import fill_rule_code
 
 MAX_SHADOW_RESOLUTION = 8192
@@ -106,6 +106,42 @@ def fit_light_frames(directions, bounds, resolution, *, margin=FIT_MARGIN):
     m[:, 2, :3] = basis[:, 2] / depth_range[:, None]
     m[:, 2, 3] = -t0 / depth_range
     return ShadowFrames(np.ascontiguousarray(m), size / resolution, depth_range, resolution)
+
+
+def light_view_projection(frames, directions):
+    """A view and an orthographic projection per light that together give the map matrix.
+
+    ``view`` has rows (e1, e2, d) of the light basis (a camera at the origin looking along -d,
+    z_view = d.p = -t), ``projection`` maps the light's window to NDC x, y in [-1, 1] (with
+    y_ndc = 1 - 2 y_texel / R, so the usual window transform ``y_win = (1 - y_ndc) R / 2`` gives
+    texel rows) and t to NDC z in [0, 1].  ``viewport(projection @ view @ p)`` equals
+    ``frames.matrices @ p`` up to float64 rounding; the 3 x 4 map matrices are normative.
+
+    Returns
+    -------
+    views, projections : (N, 4, 4) float64
+    windows : (N, 6) float64, u0, u1, v0, v1, t0, t1
+    """
+    basis = light_basis(directions)  # rows e1, e2, -d
+    m = frames.matrices
+    size = frames.texel_size * frames.resolution
+    scale = frames.resolution / size
+    u0, v0 = -m[:, 0, 3] / scale, -m[:, 1, 3] / scale
+    t0 = -m[:, 2, 3] * frames.depth_range
+    n = len(m)
+    views = np.zeros((n, 4, 4))
+    views[:, 0, :3], views[:, 1, :3], views[:, 2, :3] = basis[:, 0], basis[:, 1], -basis[:, 2]
+    views[:, 3, 3] = 1.0
+    proj = np.zeros((n, 4, 4))
+    proj[:, 0, 0] = 2.0 / size
+    proj[:, 0, 3] = -2.0 * u0 / size - 1.0
+    proj[:, 1, 1] = -2.0 / size
+    proj[:, 1, 3] = 1.0 + 2.0 * v0 / size
+    proj[:, 2, 2] = -1.0 / frames.depth_range
+    proj[:, 2, 3] = -t0 / frames.depth_range
+    proj[:, 3, 3] = 1.0
+    windows = np.stack([u0, u0 + size, v0, v0 + size, t0, t0 + frames.depth_range], axis=1)
+    return views, proj, windows
 
 
 def check_resolution(resolution):

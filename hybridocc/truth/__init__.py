@@ -33,12 +33,12 @@ truth and hybridocc agree bit for bit.  This isolates the shadow-map error.
 **Level "probe"** (b): the probe itself, ``E(p) = sum_t L_t int_{cell t} max(0, n.w) V(p, w) dw``
 over the probe's texel cells (the piecewise-constant probe of :func:`hybridocc.model.probe.lookup`),
 estimated per pixel with M **stratified importance samples**: texels are ordered by the
-Fibonacci cell (``STRATA_CELLS`` = 1024 cells, :func:`hybridocc.model.lights.texel_owners`) that
+Fibonacci cell (``STRATA_CELLS`` = 1024 cells, :func:`hybridocc.stages.sampling.texel_owners`) that
 owns them, then row-major; the CDF of the luminance power ``Y(L_t) Omega_t`` in that order is
 cut into M equal strata and sample j takes the texel at ``(j + xi_j) / M`` of it; inside the
 texel the direction is uniform in solid angle (lat-long: uniform in phi and cos theta; angular
 map: uniform over the texel's square of the image, weighted by the midpoint solid angle like
-:func:`hybridocc.model.probe.probe_integral`).  The estimate
+:func:`hybridocc.stages.sampling.probe_integral`).  The estimate
 ``E_rgb = (P_Y / M) sum_j (L_t / Y(L_t)) max(0, n.w_j) V(p, w_j)`` with
 ``P_Y = sum_t Y(L_t) Omega_t`` is unbiased.  ``repeats`` independent stratifications are
 averaged; their spread gives the per-pixel standard error (the ``stderr`` buffer and

@@ -16,7 +16,7 @@ def _light_weights(irradiance):
     return luminance(irradiance)
 
 
-def _finish(points, shape, acc_rgb, acc_weight, acc_visible, acc_unshadowed):
+def finish_images(points, shape, acc_rgb, acc_weight, acc_visible, acc_unshadowed):
     """Scatter per-pixel sums into images exactly as :func:`hybridocc.shade_global` finishes."""
     h, w = shape
     albedo = points.albedo.astype(np.float64)
@@ -31,7 +31,8 @@ def _finish(points, shape, acc_rgb, acc_weight, acc_visible, acc_unshadowed):
     return image.reshape(h, w, 3), visibility.reshape(h, w), unshadowed.reshape(h, w, 3)
 
 
-def _check_batch(ray_batch):
+def check_ray_batch(ray_batch):
+    """Rays held in memory at once, an int in [1024, 2^26]."""
     return check_int("ray_batch", ray_batch, 1024, 1 << 26)
 
 
@@ -59,7 +60,7 @@ def shade_lights_exact(scene, gbuffer, camera, lights, *, ray_offset=None, ray_b
     """
     if not isinstance(lights, Lights):
         raise ParameterError(f"lights must be a hybridocc.Lights, got {type(lights).__name__}")
-    ray_batch = _check_batch(ray_batch)
+    ray_batch = check_ray_batch(ray_batch)
     caster = caster or RayCaster(scene)
     points = points or surface_points(scene, gbuffer, camera, ray_offset=ray_offset)
     directions = np.ascontiguousarray(lights.directions, np.float64)
@@ -85,7 +86,7 @@ def shade_lights_exact(scene, gbuffer, camera, lights, *, ray_offset=None, ray_b
         rays += count
         if progress is not None:
             progress(sl.stop, n_pix)
-    image, visibility, unshadowed = _finish(points, camera.shape, acc_rgb, acc_weight, acc_visible, acc_unsh)
+    image, visibility, unshadowed = finish_images(points, camera.shape, acc_rgb, acc_weight, acc_visible, acc_unsh)
     return {"global": image, "visibility": visibility, "unshadowed": unshadowed, "rays": rays}
 
 

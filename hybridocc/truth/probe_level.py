@@ -5,10 +5,10 @@ from .. import _setup_math as smath
 from .._validate import check_int, check_optional_real, check_seed
 from ..colour import luminance
 from ..errors import ParameterError
-from ..model.lights import fibonacci_directions, texel_owners
+from ..stages.sampling import fibonacci_directions, texel_owners
 from ..model.probe import Probe, latlong_column_phi, texel_solid_angles
 from . import _kernels as _k
-from .lights_level import DEFAULT_RAY_BATCH, _check_batch, _finish
+from .lights_level import DEFAULT_RAY_BATCH, check_ray_batch, finish_images
 from .raycast import RayCaster, below_surface, surface_points
 
 #: Fibonacci cells that order the probe's texels into compact strata (level "probe")
@@ -140,7 +140,7 @@ def shade_probe_exact(scene, gbuffer, camera, probe, *, samples=4096, repeats=2,
     repeats = check_int("repeats", repeats, 2, 64)
     tolerance = check_optional_real("tolerance", tolerance, 0, lo_open=True)
     seed = check_seed(seed)
-    ray_batch = _check_batch(ray_batch)
+    ray_batch = check_ray_batch(ray_batch)
     table = _probe_table(probe)
     caster = caster or RayCaster(scene)
     points = points or surface_points(scene, gbuffer, camera, ray_offset=ray_offset)
@@ -167,7 +167,7 @@ def shade_probe_exact(scene, gbuffer, camera, probe, *, samples=4096, repeats=2,
     acc_unsh = sum(run[3] for run in runs) / repeats
     acc_cos = sum(run[1] for run in runs)
     acc_vis = sum(run[2] for run in runs)
-    image, visibility, unshadowed = _finish(points, camera.shape, acc_rgb, acc_cos, acc_vis, acc_unsh)
+    image, visibility, unshadowed = finish_images(points, camera.shape, acc_rgb, acc_cos, acc_vis, acc_unsh)
     h, w = camera.shape
     err = np.zeros((h * w, 3), np.float32)
     err[points.index] = stderr.astype(np.float32)

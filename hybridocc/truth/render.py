@@ -7,7 +7,7 @@ from .._validate import check_choice, check_image_size, check_int, check_optiona
 from ..model.camera import Camera
 from ..model.lights import MAX_LIGHTS, Lights
 from ..model.scene import DEFAULT_CREASE_ANGLE
-from ..pipeline import apply_overrides, resolve_lights, resolve_view, result_repr, stopwatch
+from ..inputs import apply_overrides, resolve_lights, resolve_view, result_repr, stopwatch
 from ..stages.raster import FILL_RULES, rasterize
 from ..stages.shading import reconstruct_positions
 from ..stages.texture import textured_gbuffer

@@ -87,18 +87,18 @@ def test_a_frame_with_its_background_is_a_standalone_render_of_its_pose_with_the
 def test_an_animation_reads_its_probe_file_once_and_never_copies_it(tmp_path, monkeypatch):
     """The lights and every frame's background come from one read of the file; each frame's
     render turns the probe without copying or hashing its radiance again."""
-    from hybridocc import pipeline
+    from hybridocc import inputs
     from hybridocc.model.probe import save_probe
 
     path = tmp_path / "sky.exr"
     save_probe(path, ho.default_probe(64))
-    reads, loaded = [], pipeline.load_probe
+    reads, loaded = [], inputs.load_probe
 
     def counted(*args, **kwargs):
         reads.append(args)
         return loaded(*args, **kwargs)
 
-    monkeypatch.setattr(pipeline, "load_probe", counted)
+    monkeypatch.setattr(inputs, "load_probe", counted)
     settings = replace(SMALL, background=True, probe_rotation=45.0)
     results = anim.render_animation("flag", str(path), frames=3, settings=settings)
     assert len(reads) == 1
@@ -117,16 +117,16 @@ def test_frames_carry_no_state_so_order_and_subset_do_not_matter(flag_frames):
 
 
 def test_the_light_list_is_sampled_once_and_render_never_samples(monkeypatch):
-    import hybridocc.pipeline
+    import hybridocc.inputs
 
     calls = []
-    real = hybridocc.pipeline.sample_probe
+    real = hybridocc.inputs.sample_probe
 
-    def counting(probe, n):  # every light list of the library is sampled here (pipeline.resolve_lights)
+    def counting(probe, n):  # every light list of the library is sampled here (inputs.resolve_lights)
         calls.append(n)
         return real(probe, n)
 
-    monkeypatch.setattr(hybridocc.pipeline, "sample_probe", counting)
+    monkeypatch.setattr(hybridocc.inputs, "sample_probe", counting)
     results = anim.render_animation("tube", frames=3, settings=SMALL)
     assert calls == [SMALL.lights]  # once for the animation, never in the three renders
     assert len(results) == 3 and all(r.lights is results[0].lights for r in results)

@@ -143,7 +143,7 @@ CLI_CASES = [
     ("compare-missing", ["compare", "nope_a", "nope_b"], "nope_a"),
     ("export-maps-beyond-memory", ["export", "sphere", "--shadow-maps", "all", "--shadow-res", "8192",
                                    "--lights", "4096"], "export fewer maps"),
-    ("export-map-index", ["export", "sphere", "--shadow-maps", "0,99"], "not a light index"),
+    ("export-map-index", ["export", "sphere", "--shadow-maps", "0,99"], "shadow-map index (a light index) must be an integer in [0, 3], got 99"),
 ]
 
 

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from hybridocc.cli import main
-from hybridocc.model.lights import sample_probe
+from hybridocc.stages.sampling import sample_probe
 from hybridocc.model.probe import Probe, default_probe
 
 SMALL = ["--width", "32", "--height", "24", "--lights", "8", "--shadow-res", "32", "--ssao-samples", "4", "--quiet"]

@@ -12,7 +12,7 @@ from helpers import same_array_bits as same_bits
 import pytest
 
 from hybridocc.errors import InputFileError, ParameterError
-from hybridocc.formats.oracle import DESCRIPTIONS, ORACLE_NAME, default_shadow_map_indices, export, load_export, parse_shadow_maps
+from hybridocc.formats.export import DESCRIPTIONS, ORACLE_NAME, default_shadow_map_indices, export, load_export, parse_shadow_maps
 from hybridocc.io import buffer_digest, read_exr, read_json
 from hybridocc.pipeline import LAYERS, OUTPUT_FORMAT_VERSION
 

@@ -4,7 +4,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hybridocc.formats.oracle import export, load_export
+from hybridocc.formats.export import export, load_export
 from hybridocc.model.camera import Camera
 from hybridocc.stages.raster import rasterize
 from hybridocc.stages.texture import apply_textures

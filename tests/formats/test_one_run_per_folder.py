@@ -6,7 +6,7 @@ import pytest
 
 import hybridocc as ho
 from hybridocc.cli import main
-from hybridocc.formats.oracle import ORACLE_NAME, export
+from hybridocc.formats.export import ORACLE_NAME, export
 
 TINY = dict(width=24, height=18, lights=4, shadow_resolution=32, ssao_samples=4)
 TINY_ARGS = ["--width", "24", "--height", "18", "--lights", "4", "--shadow-res", "32", "--ssao-samples", "4",

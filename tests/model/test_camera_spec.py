@@ -8,7 +8,7 @@ import trimesh
 import hybridocc as ho
 from hybridocc.errors import HybridoccError, InputFileError, ParameterError
 from hybridocc.model.camera_spec import CameraSpec, gltf_camera_spec, parse_camera
-from hybridocc.pipeline import resolve_camera
+from hybridocc.inputs import resolve_camera
 
 BOX = np.array([[-1.0, 0.0, -1.0], [1.0, 2.0, 1.0]])
 

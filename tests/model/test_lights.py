@@ -1,11 +1,18 @@
 """Tests of hybridocc.lights: Fibonacci directions, texel assignment, energy, validation."""
+import sys
+
 import numba
 import numpy as np
 import pytest
 
+from hybridocc import Lights, Probe, default_probe, fibonacci_directions, probe_integral, sample_probe, uniform_probe
 from hybridocc.errors import ParameterError, ProbeError
-from hybridocc.model.lights import MAX_LIGHTS, Lights, fibonacci_directions, sample_probe, texel_owners
-from hybridocc.model.probe import Probe, default_probe, probe_integral, sun_direction, texel_directions, texel_solid_angles, uniform_probe
+from hybridocc.model.lights import MAX_LIGHTS
+from hybridocc.model.probe import sun_direction, texel_directions, texel_solid_angles
+from hybridocc.stages.sampling import texel_owners
+
+#: the module that defines sample_probe: its texel-owner cache (_owner_cache) and its limits
+L = sys.modules[sample_probe.__module__]
 
 
 def brute_force_owners(probe, directions):
@@ -159,16 +166,37 @@ def test_texels_outside_the_angular_disc_have_no_owner():
 
 
 def test_assignment_does_not_depend_on_thread_count():
-    probe = default_probe(128)
+    """Every thread count runs the nearest-light kernel itself -- the owner cache is emptied
+    before each sampling and must hold one entry after it, and ``texel_owners`` never uses it --
+    and all give the same owners and irradiance bits.  (Sampling the same probe twice without
+    emptying the cache would answer the second call from it: no kernel, nothing compared.)"""
+    available = numba.config.NUMBA_NUM_THREADS
+    counts = sorted({1, 2, 3, available} & set(range(1, available + 1)))
+    if len(counts) < 2:
+        pytest.skip("Numba has a single thread here: no second thread count to compare")
+    cases = [(default_probe(128), 300), (random_probe("angular").rotated(21.0), 97)]
     before = numba.get_num_threads()
+    results = {}
     try:
-        numba.set_num_threads(1)
-        one = sample_probe(probe, 300)
+        for threads in counts:
+            numba.set_num_threads(threads)
+            for index, (probe, n) in enumerate(cases):
+                L._owner_cache.clear()
+                lights = sample_probe(probe, n)
+                assert len(L._owner_cache) == 1, "the sampling did not compute the owners itself"
+                owners = texel_owners(probe, fibonacci_directions(n))
+                results[threads, index] = (lights.irradiance.tobytes(), lights.directions.tobytes(), owners)
     finally:
         numba.set_num_threads(before)
-    many = sample_probe(probe, 300)
-    np.testing.assert_array_equal(one.irradiance, many.irradiance)
-    np.testing.assert_array_equal(one.directions, many.directions)
+        L._owner_cache.clear()
+    for index, (probe, n) in enumerate(cases):
+        irradiance, directions, owners = results[counts[0], index]
+        assert 0 < len(np.unique(owners[owners >= 0])) <= n  # a real assignment, not a constant
+        for threads in counts[1:]:
+            other = results[threads, index]
+            np.testing.assert_array_equal(other[2], owners, err_msg=f"owners, {threads} threads vs {counts[0]}")
+            assert other[0] == irradiance, f"irradiance bits, {threads} threads vs {counts[0]}"
+            assert other[1] == directions
 
 
 # ---------------------------------------------------------------------------------------------
@@ -247,8 +275,6 @@ def test_sample_probe_wants_a_probe():
 
 def _cold_sample(probe, n):
     """sample_probe with the owner cache emptied first (what a fresh process computes)."""
-    from hybridocc.model import lights as L
-
     L._owner_cache.clear()
     return sample_probe(probe, n)
 
@@ -264,8 +290,6 @@ def test_a_second_sampling_reuses_the_owners_and_gives_the_same_bits():
 def test_owners_are_shared_by_geometry_never_by_radiance_or_rotation():
     """Two probes of one layout and size share owners, yet each keeps its own energy (the
     lights sum to the probe's integral); a turned probe or another light count gets its own."""
-    from hybridocc.model import lights as L
-
     sky = default_probe(width=128)
     rng = np.random.default_rng(3)
     other = Probe(rng.random(sky.radiance.shape).astype(np.float32), "latlong")
@@ -279,8 +303,6 @@ def test_owners_are_shared_by_geometry_never_by_radiance_or_rotation():
 
 
 def test_the_owner_cache_is_bounded():
-    from hybridocc.model import lights as L
-
     L._owner_cache.clear()
     probe = default_probe(width=64)
     for n in range(1, L.OWNER_CACHE_ENTRIES + 3):
@@ -297,8 +319,6 @@ def test_the_band_size_changes_no_bit(monkeypatch, name, band_texels):
     """A probe too large for the owner cache is assigned and summed a band of rows at a time:
     bands of one row, of rows that do not divide the height, or the whole probe give the same
     owners and irradiance bits as the cached path's single pass, and keep the probe's energy."""
-    from hybridocc.model import lights as L
-
     probe = PROBES[name]().rotated(17.0)
     directions = fibonacci_directions(23)
     L._owner_cache.clear()

@@ -6,9 +6,10 @@ import numpy as np
 import OpenEXR
 import pytest
 
+from hybridocc import probe_integral
 from hybridocc.model import probe as P
-from hybridocc.errors import HybridoccError, InputFileError, ParameterError, ProbeError
-from hybridocc.model.probe import Probe, default_probe, load_probe, lookup, probe_integral, save_probe, sun_direction, texel_directions, texel_solid_angles, uniform_probe
+from hybridocc.errors import InputFileError, ParameterError, ProbeError
+from hybridocc.model.probe import Probe, default_probe, load_probe, lookup, save_probe, sun_direction, texel_directions, texel_solid_angles, uniform_probe
 
 FOUR_PI = 4.0 * np.pi
 
@@ -306,11 +307,6 @@ def test_functions_want_a_probe():
     for fn in (texel_directions, texel_solid_angles, probe_integral):
         with pytest.raises(ProbeError):
             fn(np.zeros((4, 8, 3)))
-
-
-def test_errors_are_value_errors():
-    for cls in (ProbeError, ParameterError, InputFileError):
-        assert issubclass(cls, HybridoccError) and issubclass(cls, ValueError)
 
 
 # ---------------------------------------------------------------------------------------------

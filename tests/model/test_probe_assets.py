@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from hybridocc.errors import HybridoccError, InputFileError, ParameterError
-from hybridocc.model.lights import sample_probe, texel_owners
+from hybridocc.stages.sampling import sample_probe, texel_owners
 from hybridocc.model.probe import (Probe, latlong_column_phi, load_probe, lookup, rotate_y, save_probe, texel_solid_angles,
                                    texel_directions)
 
@@ -172,7 +172,7 @@ def test_rotation_zero_changes_nothing_and_bad_rotations_are_refused():
 
 def test_render_settings_probe_rotation_reaches_the_lights():
     import hybridocc as ho
-    from hybridocc.pipeline import resolve_lights
+    from hybridocc.inputs import resolve_lights
     probe, lights, info = resolve_lights(None, None, 16, rotation=45.0)
     assert info["rotation_deg"] == 45.0 and probe.rotation == 45.0
     assert np.array_equal(lights.irradiance, sample_probe(ho.default_probe().rotated(45.0), 16).irradiance)

@@ -129,7 +129,7 @@ def test_a_scene_keeps_its_own_copy_so_its_digest_and_shadow_corners_stay_true()
     that buffer: its digest and bounding box (kept after the first call) and the maps drawn from
     it (corners kept per scene) stay those of the values it was given."""
     from hybridocc.model.scene import Scene
-    from hybridocc.model.lights import sample_probe
+    from hybridocc.stages.sampling import sample_probe
     from hybridocc.model.probe import uniform_probe
     from hybridocc.stages.shadow import fit_light_frames, render_shadow_maps
 

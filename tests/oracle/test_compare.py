@@ -7,7 +7,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
-from hybridocc.oracle.compare import DEFAULT_TOLERANCES, FAILING_COLOUR, NONFINITE_COLOUR, TOLERATED_COLOUR, VIRIDIS, Tolerance, compare, default_tolerance, diff_image, preview_image, ulp_distance
+from hybridocc.oracle.compare import DEFAULT_TOLERANCES, Tolerance, compare, default_tolerance, diff_image, ulp_distance
+from hybridocc.oracle.pictures import FAILING_COLOUR, NONFINITE_COLOUR, TOLERATED_COLOUR, VIRIDIS, layer_preview
 from hybridocc.errors import NonFiniteError
 from hybridocc.errors import ParameterError
 from hybridocc.pipeline import LAYERS
@@ -267,7 +268,7 @@ def test_diff_image_colours():
 
 @pytest.mark.parametrize("layer", LAYERS)
 def test_previews_of_every_layer(sphere, layer):
-    image = preview_image(sphere[layer], reference=sphere[layer], layer=layer)
+    image = layer_preview(sphere[layer], reference=sphere[layer], layer=layer)
     assert image.shape == sphere[layer].shape[:2] + (3,) and image.dtype == np.uint8
 
 

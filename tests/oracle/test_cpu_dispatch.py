@@ -52,7 +52,7 @@ import hashlib, json, numpy as np
 from hybridocc.scenes import BUILTIN_SCENES
 from hybridocc.animation.builtin import BUILTIN_ANIMATIONS
 from hybridocc.model.probe import default_probe
-from hybridocc.model.lights import sample_probe
+from hybridocc.stages.sampling import sample_probe
 from hybridocc.stages.shading import noise_texture
 from hybridocc.stages.ssao import ssao_kernel, dither_rotations
 def d(a):

@@ -7,7 +7,7 @@ import pytest
 # In-process pytester runs remove the modules first imported inside them; numpy (and other
 # extension modules) cannot be imported twice, so import everything the inner runs use here.
 import hybridocc.oracle.compare  # noqa: F401
-import hybridocc.formats.oracle  # noqa: F401
+import hybridocc.formats.export  # noqa: F401
 import hybridocc.oracle.pytest_plugin  # noqa: F401
 import imageio.v3  # noqa: F401
 import numpy  # noqa: F401

@@ -7,7 +7,8 @@ from hypothesis import strategies as st
 from test_global import _accumulate, _lookup_inputs
 
 from hybridocc.model.camera import Camera
-from hybridocc.model.lights import Lights, sample_probe
+from hybridocc.model.lights import Lights
+from hybridocc.stages.sampling import sample_probe
 from hybridocc.model.probe import uniform_probe
 from hybridocc.scenes import sphere_scene
 from hybridocc.stages import _shading_kernels as K

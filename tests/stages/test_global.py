@@ -5,7 +5,8 @@ from helpers import pixel_area_on_ground, sphere_shadow_setup, top_camera
 import pytest
 
 from hybridocc.model.camera import Camera
-from hybridocc.model.lights import Lights, sample_probe
+from hybridocc.model.lights import Lights
+from hybridocc.stages.sampling import sample_probe
 from hybridocc.model.probe import uniform_probe
 from hybridocc.stages.raster import rasterize
 from hybridocc.scenes import plane_scene, sphere_scene

@@ -3,7 +3,7 @@ import numpy as np
 from helpers import window_matrix
 import pytest
 
-from hybridocc.stages import _raster_kernels as K
+from hybridocc.stages import _raster_kernels as C, _gbuffer_kernels as G
 from hybridocc.model.camera import Camera
 from hybridocc.errors import ParameterError
 from hybridocc.stages.raster import interpolate, rasterize, rasterize_coverage
@@ -16,7 +16,7 @@ import raster_reference
 
 
 
-def draw_window(triangles, width=6, height=6, fill_rule=K.FILL_TOP_LEFT, tile_size=0):
+def draw_window(triangles, width=6, height=6, fill_rule=C.FILL_TOP_LEFT, tile_size=0):
     """Rasterize window-space triangles (pixels, float) with the G-buffer kernel; (depth, id)."""
     vertices = np.array([(x, y, z) for corners, z in triangles for x, y in corners], np.float32)
     faces = np.arange(len(vertices), dtype=np.int32).reshape(-1, 3)
@@ -29,7 +29,7 @@ def draw_window(triangles, width=6, height=6, fill_rule=K.FILL_TOP_LEFT, tile_si
     bary = np.zeros((height, width, 2), np.float32)
     front = np.zeros((height, width), np.bool_)
     attr = np.zeros((height, width, 0), np.float32)
-    K.rasterize_gbuffer(vertices, faces, np.zeros((len(vertices), 0), np.float32), matrix, fill_rule, tile_size,
+    G.rasterize_gbuffer(vertices, faces, np.zeros((len(vertices), 0), np.float32), matrix, fill_rule, tile_size,
                         depth, ids, bary, front, attr)
     return depth, ids
 
@@ -64,7 +64,7 @@ def test_top_left_rule_on_centres_exactly_on_edges():
     np.testing.assert_array_equal(ids, expected)
     # the mirror rule owns only the hypotenuse x + y = 4 (less its vertices, which need both
     # of their edges): centres (2.5, 1.5) and (1.5, 2.5), plus (1.5, 1.5) strictly inside
-    _, ids = draw_window([([(0.5, 0.5), (3.5, 0.5), (0.5, 3.5)], 0.5)], fill_rule=K.FILL_BOTTOM_RIGHT)
+    _, ids = draw_window([([(0.5, 0.5), (3.5, 0.5), (0.5, 3.5)], 0.5)], fill_rule=C.FILL_BOTTOM_RIGHT)
     assert [tuple(map(int, p)) for p in zip(*np.nonzero(ids >= 0))] == [(1, 1), (1, 2), (2, 1)]
 
 
@@ -162,7 +162,7 @@ def test_bad_fill_rule_is_refused():
 
 def test_snapping_rounds_halves_to_even():
     """8 subpixel bits, rint(256 x): exact, halves to even (Direct3D's float-to-fixed rule)."""
-    assert [int(K.snap(v / 256)) for v in (256.5, 257.5, -0.5, -1.5, 3.25, 3.75, 1e6 + 0.5)] == \
+    assert [int(C.snap(v / 256)) for v in (256.5, 257.5, -0.5, -1.5, 3.25, 3.75, 1e6 + 0.5)] == \
         [256, 258, 0, -2, 3, 4, 1000000]
     # the largest double below a half: floor(x + 0.5) would round it up, rint does not
-    assert int(K.snap(np.nextafter(0.5, 0.0) / 256)) == 0
+    assert int(C.snap(np.nextafter(0.5, 0.0) / 256)) == 0

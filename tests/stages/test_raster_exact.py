@@ -14,12 +14,11 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from hybridocc.errors import ParameterError
-from hybridocc.stages import _raster_kernels as K
+from hybridocc.stages import _raster_kernels as C, _gbuffer_kernels as G, _shadow_kernels as S
 
 import raster_reference as ref
 
-FILL_CODES = {ref.TOP_LEFT: K.FILL_TOP_LEFT, ref.BOTTOM_RIGHT: K.FILL_BOTTOM_RIGHT}
+FILL_CODES = {ref.TOP_LEFT: C.FILL_TOP_LEFT, ref.BOTTOM_RIGHT: C.FILL_BOTTOM_RIGHT}
 HEALTH = [HealthCheck.too_slow, HealthCheck.data_too_large, HealthCheck.filter_too_much]
 
 
@@ -41,6 +40,21 @@ def cases(n):
 
 # ---------------------------------------------------------------------------- the kernel
 
+def rasterize_depth_maps(vertices, faces, matrices, fill_rule, maps, exact_limit=S.FLOAT_EXACT_SNAP):
+    """Orthographic depth maps, one per light, straight from the kernels (what
+    :func:`hybridocc.stages.shadow.render_shadow_maps` does for a Scene and its frames).
+
+    vertices (V, 3) float32, faces (F, 3) int32, matrices (B, 3, 4) float64 world ->
+    (x_texel, y_texel, depth); maps (B, R, R) C-contiguous float32, cleared to 1 by the kernel;
+    ``exact_limit`` below the default sends triangles down the int64 path.
+    """
+    assert maps.flags.c_contiguous  # the vector rows address each map as R x R contiguous texels
+    n = maps.shape[0]
+    corners = S.triangle_corners(vertices, S.drawable_triangles(vertices, faces))
+    S.draw_depth_maps(corners, np.ascontiguousarray(matrices, np.float64), np.arange(n), S.worker_count(n), fill_rule,
+                      float(exact_limit), maps)
+
+
 def kernel_gbuffer(vertices, faces, matrix, width, height, attributes=None, fill_rule=ref.TOP_LEFT, tile_size=0):
     vertices = np.ascontiguousarray(vertices, np.float32)
     faces = np.ascontiguousarray(faces, np.int32).reshape(-1, 3)
@@ -51,7 +65,7 @@ def kernel_gbuffer(vertices, faces, matrix, width, height, attributes=None, fill
     bary = np.zeros((height, width, 2), np.float32)
     front = np.zeros((height, width), np.bool_)
     attr = np.zeros((height, width, attributes.shape[1]), np.float32)
-    K.rasterize_gbuffer(vertices, faces, attributes, np.ascontiguousarray(matrix, np.float64),
+    G.rasterize_gbuffer(vertices, faces, attributes, np.ascontiguousarray(matrix, np.float64),
                         FILL_CODES[fill_rule], tile_size, depth, ids, bary, front, attr)
     return dict(depth=depth, triangle_id=ids, barycentrics=bary, front_facing=front, attributes=attr)
 
@@ -385,48 +399,48 @@ def test_shadow_maps_match_the_reference_bit_for_bit(case, fill_rule):
     expected = ref.shadow_map(vertices, faces, matrix, r, fill_rule)
     # exact_limit FLOAT_EXACT_SNAP: the float64 vector rows and windows; -1: every triangle in
     # int64, texel by texel.  Both must give these bits
-    for exact_limit in (K.FLOAT_EXACT_SNAP, -1.0):
+    for exact_limit in (S.FLOAT_EXACT_SNAP, -1.0):
         maps = np.ones((2, r, r), np.float32)
-        K.rasterize_depth_maps(vertices, faces.astype(np.int32), np.ascontiguousarray([matrix, matrix]),
+        rasterize_depth_maps(vertices, faces.astype(np.int32), np.ascontiguousarray([matrix, matrix]),
                                FILL_CODES[fill_rule], maps, exact_limit)
         np.testing.assert_array_equal(maps[0].view(np.uint32), expected.view(np.uint32))
         np.testing.assert_array_equal(maps[1], maps[0])
 
 
-def set_up_kinds(vertices, r, exact_limit=K.FLOAT_EXACT_SNAP, matrix=None):
+def set_up_kinds(vertices, r, exact_limit=S.FLOAT_EXACT_SNAP, matrix=None):
     """The kind set_up_triangles gives each triangle (vertices (3n, 3), corners in order) in an
     r x r map under the identity light matrix."""
     tri = np.arange(len(vertices)).reshape(-1, 3).astype(np.int32)
-    corners = K.triangle_corners(np.asarray(vertices, np.float32), tri)
-    ints = np.empty(K.INT_RECORD * K.SETUP_CHUNK, np.int64)
-    floats = np.empty(K.FLOAT_RECORD * K.SETUP_CHUNK)
+    corners = S.triangle_corners(np.asarray(vertices, np.float32), tri)
+    ints = np.empty(S.INT_RECORD * S.SETUP_CHUNK, np.int64)
+    floats = np.empty(S.FLOAT_RECORD * S.SETUP_CHUNK)
     matrix = np.hstack([np.eye(3), np.zeros((3, 1))]) if matrix is None else matrix
-    K.set_up_triangles(corners, 0, len(tri), matrix, K.GUARD_BAND * r, exact_limit, r - 1, r - 1, K.FILL_TOP_LEFT,
+    S.set_up_triangles(corners, 0, len(tri), matrix, C.GUARD_BAND * r, exact_limit, r - 1, r - 1, C.FILL_TOP_LEFT,
                        ints, floats)
-    return list(ints[K.REC_KIND * K.SETUP_CHUNK:][:len(tri)])
+    return list(ints[S.REC_KIND * S.SETUP_CHUNK:][:len(tri)])
 
 
 #: one triangle of every kind in a 64 x 64 map (texel centres at k + 0.5), with its kind: the
 #: narrowest window of 4, 8 or 16 columns that holds its box of texel centres, its row count
-W = K.window_kind
+W = S.window_kind
 KIND_CASES = [
     ([[2.1, 3.2, 0.4], [6.9, 3.3, 0.5], [4.0, 3.9, 0.6]], W(1, 1)),  # columns 2..6, one row (y = 3.5)
     ([[10.1, 3.2, 0.4], [14.9, 3.3, 0.5], [12.0, 4.9, 0.6]], W(1, 2)),  # rows 3 and 4
     ([[20.1, 3.2, 0.4], [24.9, 3.3, 0.5], [22.0, 5.9, 0.6]], W(1, 3)),
     ([[30.1, 3.2, 0.4], [34.9, 3.3, 0.5], [32.0, 6.9, 0.6]], W(1, 4)),
-    ([[40.1, 3.2, 0.4], [43.9, 3.3, 0.5], [42.0, 30.9, 0.6]], K.KIND_TALL),  # 4 columns, 28 rows
+    ([[40.1, 3.2, 0.4], [43.9, 3.3, 0.5], [42.0, 30.9, 0.6]], S.KIND_TALL),  # 4 columns, 28 rows
     ([[50.1, 3.2, 0.4], [53.9, 3.3, 0.5], [52.0, 3.9, 0.6]], W(0, 1)),  # 4 columns, one row
     ([[40.1, 50.2, 0.4], [47.9, 50.3, 0.5], [44.0, 50.9, 0.6]], W(1, 1)),  # 8 columns
     ([[40.1, 56.2, 0.4], [48.9, 56.3, 0.5], [44.0, 56.9, 0.6]], W(2, 1)),  # 9 columns
     ([[1.2, 40.2, 0.3], [12.8, 40.4, 0.5], [7.0, 47.8, 0.7]], W(2, 8)),  # 12 columns, 8 rows
     ([[1.2, 20.2, 0.3], [16.8, 20.4, 0.5], [9.0, 21.8, 0.7]], W(2, 2)),  # 16 columns
-    ([[1.2, 24.2, 0.3], [17.8, 24.4, 0.5], [9.0, 25.8, 0.7]], K.KIND_WIDE),  # 17 columns: span-bounded
-    ([[1.2, 50.2, 0.3], [60.8, 51.4, 0.5], [30.0, 61.8, 0.7]], K.KIND_WIDE),  # 60 columns
+    ([[1.2, 24.2, 0.3], [17.8, 24.4, 0.5], [9.0, 25.8, 0.7]], S.KIND_WIDE),  # 17 columns: span-bounded
+    ([[1.2, 50.2, 0.3], [60.8, 51.4, 0.5], [30.0, 61.8, 0.7]], S.KIND_WIDE),  # 60 columns
     ([[58.2, 10.1, 0.2], [63.9, 10.3, 0.8], [62.0, 13.9, 0.5]], W(1, 4)),  # at the right border: window moved left
     ([[61.2, 20.1, 0.2], [63.9, 20.3, 0.8], [62.0, 21.9, 0.5]], W(0, 2)),  # the same, narrowest window
-    ([[20.6, 20.6, 0.5], [20.9, 20.7, 0.5], [20.7, 20.95, 0.5]], K.KIND_SKIP),  # no texel centre in its box
-    ([[20.0, 30.0, 0.5], [25.0, 35.0, 0.5], [30.0, 40.0, 0.5]], K.KIND_SKIP),  # zero area
-    ([[1.0, 1.0, 0.5], [3.0, 1.0, 0.5], [2.0, 65 * 64.0, 0.5]], K.KIND_SKIP),  # beyond the 64 R guard
+    ([[20.6, 20.6, 0.5], [20.9, 20.7, 0.5], [20.7, 20.95, 0.5]], S.KIND_SKIP),  # no texel centre in its box
+    ([[20.0, 30.0, 0.5], [25.0, 35.0, 0.5], [30.0, 40.0, 0.5]], S.KIND_SKIP),  # zero area
+    ([[1.0, 1.0, 0.5], [3.0, 1.0, 0.5], [2.0, 65 * 64.0, 0.5]], S.KIND_SKIP),  # beyond the 64 R guard
 ]
 KIND_WHY = ["one row", "two rows", "three rows", "four rows", "tall", "narrowest window", "8 columns", "9 columns",
             "widest window, tall",
@@ -435,9 +449,9 @@ KIND_WHY = ["one row", "two rows", "three rows", "four rows", "tall", "narrowest
 
 
 def test_window_kinds_are_distinct_and_between_skip_and_wide():
-    kinds = [K.window_kind(c, rows) for c in range(len(K.WINDOW_WIDTHS)) for rows in range(1, K.SHORT_ROWS + 2)]
-    assert sorted(kinds) == list(range(K.KIND_SKIP + 1, K.KIND_WIDE))
-    assert K.window_kind(0, 1000) == K.KIND_TALL and K.N_KINDS == K.KIND_INT64 + 1
+    kinds = [S.window_kind(c, rows) for c in range(len(S.WINDOW_WIDTHS)) for rows in range(1, S.SHORT_ROWS + 2)]
+    assert sorted(kinds) == list(range(S.KIND_SKIP + 1, S.KIND_WIDE))
+    assert S.window_kind(0, 1000) == S.KIND_TALL and S.N_KINDS == S.KIND_INT64 + 1
 
 
 def test_set_up_gives_every_triangle_its_kind():
@@ -447,8 +461,8 @@ def test_set_up_gives_every_triangle_its_kind():
     # listed, the zero-area one too: that path tests the area itself, in int64 (float64 is not
     # exact there), and draws nothing for it (test_every_kind_of_triangle_matches_the_reference)
     assert len(KIND_WHY) == len(KIND_CASES)
-    listed = [k != K.KIND_SKIP or "zero area" in why for (_, k), why in zip(KIND_CASES, KIND_WHY)]
-    assert set_up_kinds(vertices, 64, exact_limit=-1.0) == [K.KIND_INT64 if d else K.KIND_SKIP for d in listed]
+    listed = [k != S.KIND_SKIP or "zero area" in why for (_, k), why in zip(KIND_CASES, KIND_WHY)]
+    assert set_up_kinds(vertices, 64, exact_limit=-1.0) == [S.KIND_INT64 if d else S.KIND_SKIP for d in listed]
 
 
 @pytest.mark.parametrize("fill_rule", [ref.TOP_LEFT, ref.BOTTOM_RIGHT])
@@ -462,9 +476,9 @@ def test_every_kind_of_triangle_matches_the_reference(fill_rule):
         v = (vertices * np.float32([scale, scale, 1])).astype(np.float32)
         expected = ref.shadow_map(v, faces, matrix, r, fill_rule)
         assert (expected < 1).sum() >= (300 if r == 64 else 3)  # the premise: the triangles cover texels
-        for exact_limit in (K.FLOAT_EXACT_SNAP, -1.0):
+        for exact_limit in (S.FLOAT_EXACT_SNAP, -1.0):
             maps = np.ones((1, r, r), np.float32)
-            K.rasterize_depth_maps(v, faces.astype(np.int32), matrix[None], FILL_CODES[fill_rule], maps, exact_limit)
+            rasterize_depth_maps(v, faces.astype(np.int32), matrix[None], FILL_CODES[fill_rule], maps, exact_limit)
             np.testing.assert_array_equal(maps[0].view(np.uint32), expected.view(np.uint32))
 
 
@@ -472,38 +486,31 @@ def test_edge_functions_near_the_float_exact_bound_match_the_reference():
     """Slivers from a corner just inside FLOAT_EXACT_SNAP (65,536 texels) out to a 1024^2 map:
     edge values near 2^50, still exact in float64 (the vector path), bit for bit as the
     text-only reference computes them."""
-    r, far = 1024, K.FLOAT_EXACT_SNAP * 0.999
+    r, far = 1024, S.FLOAT_EXACT_SNAP * 0.999
     vertices = np.array([[-far, 10.2, 0.9], [3.7, 9.6, 0.1], [3.9, 13.4, 0.5],
                          [2.2, -far, 0.3], [6.1, 1020.3, 0.7], [1.4, 1021.8, 0.2],
                          [1020.6, 1000.1, 0.4], [far, 1003.7, 0.6], [1023.4, 1005.2, 0.8]], np.float32)
     faces = np.arange(9).reshape(3, 3)
     matrix = np.hstack([np.eye(3), np.zeros((3, 1))])
     maps = np.ones((1, r, r), np.float32)
-    K.rasterize_depth_maps(vertices, faces.astype(np.int32), matrix[None], K.FILL_TOP_LEFT, maps)
+    rasterize_depth_maps(vertices, faces.astype(np.int32), matrix[None], C.FILL_TOP_LEFT, maps)
     expected = ref.shadow_map(vertices, faces, matrix, r, ref.TOP_LEFT)
     assert (expected < 1).sum() > 20  # the slivers cover texels in the map (the premise)
     np.testing.assert_array_equal(maps[0].view(np.uint32), expected.view(np.uint32))
-
-
-def test_shadow_maps_must_be_c_contiguous():
-    maps = np.ones((2, 8, 16), np.float32)[:, :, ::2]
-    with pytest.raises(ParameterError, match="C-contiguous"):
-        K.rasterize_depth_maps(np.zeros((3, 3), np.float32), np.array([[0, 1, 2]], np.int32),
-                               np.zeros((2, 3, 4)), K.FILL_TOP_LEFT, maps)
 
 
 def test_a_corner_beyond_the_float_exact_range_sends_its_triangle_down_the_int64_path():
     """FLOAT_EXACT_SNAP (65,536 texels) is inclusive: a corner on it keeps the float64 paths,
     a corner one ulp beyond it (in x or in y) sends its own triangle to int64, and only it."""
     small = [[1.2, 2.2, 0.5], [3.8, 2.4, 0.5], [2.0, 2.9, 0.5]]  # one row of centres
-    for axis, kind in ((0, K.KIND_WIDE), (1, K.KIND_TALL)):  # a long sliver along x, along y
+    for axis, kind in ((0, S.KIND_WIDE), (1, S.KIND_TALL)):  # a long sliver along x, along y
         far = [row[:] for row in small]
-        far[2][axis] = K.FLOAT_EXACT_SNAP  # far outside the 2048 map, inside its 64 R guard
+        far[2][axis] = S.FLOAT_EXACT_SNAP  # far outside the 2048 map, inside its 64 R guard
         vertices = np.array(small + far)
         matrix = np.hstack([np.eye(3), np.zeros((3, 1))])
-        assert set_up_kinds(vertices, 2048, matrix=matrix) == [K.window_kind(0, 1), kind]
+        assert set_up_kinds(vertices, 2048, matrix=matrix) == [S.window_kind(0, 1), kind]
         matrix[axis, axis] = np.nextafter(1.0, 2.0)  # the far corner's |t| one ulp above the bound
-        assert set_up_kinds(vertices, 2048, matrix=matrix) == [K.window_kind(0, 1), K.KIND_INT64]
+        assert set_up_kinds(vertices, 2048, matrix=matrix) == [S.window_kind(0, 1), S.KIND_INT64]
 
 
 @pytest.mark.parametrize("far", [1e30, -1e30, 3e38, np.inf, -np.inf, np.nan])
@@ -515,14 +522,14 @@ def test_corners_far_beyond_the_guard_are_skipped_without_converting_them(far):
     r = 16
     near = [[2.2, 3.2, 0.5], [5.8, 3.4, 0.5], [4.0, 4.9, 0.5]]  # columns 2..5, rows 3..4
     vertices = np.array(near + [[far, far, 0.5], [far, far, 0.6], [far, far, 0.7]])
-    assert set_up_kinds(vertices, r) == [K.window_kind(0, 2), K.KIND_SKIP]
+    assert set_up_kinds(vertices, r) == [S.window_kind(0, 2), S.KIND_SKIP]
     maps = np.ones((1, r, r), np.float32)
     matrix = np.hstack([np.eye(3), np.zeros((3, 1))])
-    K.rasterize_depth_maps(vertices.astype(np.float32), np.array([[0, 1, 2], [3, 4, 5]], np.int32), matrix[None],
-                           K.FILL_TOP_LEFT, maps)
+    rasterize_depth_maps(vertices.astype(np.float32), np.array([[0, 1, 2], [3, 4, 5]], np.int32), matrix[None],
+                           C.FILL_TOP_LEFT, maps)
     alone = np.ones((1, r, r), np.float32)
-    K.rasterize_depth_maps(vertices[:3].astype(np.float32), np.array([[0, 1, 2]], np.int32), matrix[None],
-                           K.FILL_TOP_LEFT, alone)
+    rasterize_depth_maps(vertices[:3].astype(np.float32), np.array([[0, 1, 2]], np.int32), matrix[None],
+                           C.FILL_TOP_LEFT, alone)
     assert (alone < 1).sum() >= 3  # the near triangle covers texels (the premise)
     np.testing.assert_array_equal(maps, alone)
 
@@ -532,10 +539,10 @@ def test_shadow_map_triangle_beyond_the_guard_is_dropped():
     v = np.array([[0.5, 0.5, 0.5], [7.5, 0.5, 0.5], [0.5, 65 * r, 0.5]], np.float32)
     matrix = np.hstack([np.eye(3), np.zeros((3, 1))])
     maps = np.ones((1, r, r), np.float32)
-    K.rasterize_depth_maps(v, np.array([[0, 1, 2]], np.int32), matrix[None], K.FILL_TOP_LEFT, maps)
+    rasterize_depth_maps(v, np.array([[0, 1, 2]], np.int32), matrix[None], C.FILL_TOP_LEFT, maps)
     assert (maps == 1).all()
     v[2, 1] = 63 * r  # inside the guard: drawn
-    K.rasterize_depth_maps(v, np.array([[0, 1, 2]], np.int32), matrix[None], K.FILL_TOP_LEFT, maps)
+    rasterize_depth_maps(v, np.array([[0, 1, 2]], np.int32), matrix[None], C.FILL_TOP_LEFT, maps)
     assert (maps < 1).any()
 
 

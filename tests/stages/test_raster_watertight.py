@@ -13,14 +13,14 @@ from hypothesis import assume, given
 from hypothesis import strategies as st
 from scipy.spatial import ConvexHull, Delaunay
 
-from hybridocc.stages import _raster_kernels as K
+from hybridocc.stages import _raster_kernels as C, _gbuffer_kernels as G
 
 import raster_reference as ref
 from test_raster_exact import one_thread  # noqa: F401 (an autouse fixture)
 from test_raster_exact import cases, perspective, window_matrix
 
 
-def hit_counts(vertices, faces, matrix, width, height, fill_rule=K.FILL_TOP_LEFT):
+def hit_counts(vertices, faces, matrix, width, height, fill_rule=C.FILL_TOP_LEFT):
     """(H, W) number of triangles covering each pixel centre: one kernel call per triangle, so
     that the depth test cannot hide a double hit."""
     vertices = np.ascontiguousarray(vertices, np.float32)
@@ -28,7 +28,7 @@ def hit_counts(vertices, faces, matrix, width, height, fill_rule=K.FILL_TOP_LEFT
     for t in range(len(faces)):
         depth = np.ones((height, width), np.float32)
         ids = np.full((height, width), -1, np.int32)
-        K.rasterize_gbuffer(vertices, np.ascontiguousarray(faces[t:t + 1], np.int32), np.zeros((len(vertices), 0),
+        G.rasterize_gbuffer(vertices, np.ascontiguousarray(faces[t:t + 1], np.int32), np.zeros((len(vertices), 0),
                             np.float32), matrix, fill_rule, 0, depth, ids, np.zeros((height, width, 2), np.float32),
                             np.zeros((height, width), np.bool_), np.zeros((height, width, 0), np.float32))
         counts += ids >= 0
@@ -71,7 +71,7 @@ def expected_window_counts(points, faces, width, height):
     return inside & ~on_boundary, on_boundary
 
 
-def check_window_mesh(points, faces, width, height, fill_rule=K.FILL_TOP_LEFT):
+def check_window_mesh(points, faces, width, height, fill_rule=C.FILL_TOP_LEFT):
     """points: (N, 2) integers in 1/256 pixel; every centre strictly inside the union is hit
     exactly once, centres on the outer boundary at most once, centres outside never."""
     points = [(int(x), int(y)) for x, y in points]
@@ -181,14 +181,14 @@ window_meshes = st.one_of(grid_mesh(), fan_mesh(), delaunay_mesh())
 # ---------------------------------------------------------------------------- window meshes
 
 @cases(120)
-@given(window_meshes, st.sampled_from([K.FILL_TOP_LEFT, K.FILL_BOTTOM_RIGHT]))
+@given(window_meshes, st.sampled_from([C.FILL_TOP_LEFT, C.FILL_BOTTOM_RIGHT]))
 def test_window_meshes_cover_their_union_exactly_once(mesh, fill_rule):
     check_window_mesh(*mesh, SIZE, SIZE, fill_rule)
 
 
 @pytest.mark.slow
 @cases(1000)
-@given(window_meshes, st.sampled_from([K.FILL_TOP_LEFT, K.FILL_BOTTOM_RIGHT]))
+@given(window_meshes, st.sampled_from([C.FILL_TOP_LEFT, C.FILL_BOTTOM_RIGHT]))
 def test_window_meshes_cover_their_union_exactly_once_many(mesh, fill_rule):
     check_window_mesh(*mesh, SIZE, SIZE, fill_rule)
 

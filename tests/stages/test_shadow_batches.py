@@ -8,8 +8,8 @@ import numba
 import numpy as np
 import pytest
 
-from hybridocc.stages import _raster_kernels as K
-from hybridocc.model.lights import sample_probe
+from hybridocc.stages import _raster_kernels as C, _shadow_kernels as S
+from hybridocc.stages.sampling import sample_probe
 from hybridocc.model.probe import uniform_probe
 from hybridocc.scenes import sphere_scene
 from hybridocc.stages.shadow import fit_light_frames, iter_shadow_batches, render_shadow_maps
@@ -45,19 +45,19 @@ def test_reused_batch_buffer_gives_the_maps_of_fresh_ones(setup):
 
 def test_any_light_order_and_worker_count_fill_each_light_s_own_map(setup):
     scene, frames = setup
-    tri = K.drawable_triangles(scene.vertices, scene.faces)
+    tri = S.drawable_triangles(scene.vertices, scene.faces)
     n = len(frames)
     expected = render_shadow_maps(scene, frames).view(np.uint32)
     for workers in (1, 2, 3, n, n + 2):  # more workers than lights: the extra ones draw nothing
         maps = np.full((n, frames.resolution, frames.resolution), np.nan, np.float32)  # the kernel clears
-        K.draw_depth_maps(K.triangle_corners(scene.vertices, tri), np.ascontiguousarray(frames.matrices),
-                          np.arange(n)[::-1].copy(), workers, K.FILL_TOP_LEFT, K.FLOAT_EXACT_SNAP, maps)
+        S.draw_depth_maps(S.triangle_corners(scene.vertices, tri), np.ascontiguousarray(frames.matrices),
+                          np.arange(n)[::-1].copy(), workers, C.FILL_TOP_LEFT, S.FLOAT_EXACT_SNAP, maps)
         np.testing.assert_array_equal(maps.view(np.uint32), expected)
 
 
 def test_worker_count_is_one_per_thread_at_most_one_per_light():
-    assert K.worker_count(0) == 1 and K.worker_count(1) == 1
-    assert K.worker_count(1000) == numba.get_num_threads()
+    assert S.worker_count(0) == 1 and S.worker_count(1) == 1
+    assert S.worker_count(1000) == numba.get_num_threads()
 
 
 def test_a_scene_s_kept_geometry_follows_the_scene_and_dies_with_it():
@@ -77,9 +77,9 @@ def test_a_scene_s_kept_geometry_follows_the_scene_and_dies_with_it():
     kept_moved = render_shadow_maps(moved, frames)
     assert len(shadow._geometry_of) == before + 2
     cold = np.empty_like(kept_moved)  # no cache: corners made here from moved's own arrays
-    corners = K.triangle_corners(moved.vertices, K.drawable_triangles(moved.vertices, moved.faces))
-    K.draw_depth_maps(corners, np.ascontiguousarray(frames.matrices), np.arange(len(frames)), 1, K.FILL_TOP_LEFT,
-                      K.FLOAT_EXACT_SNAP, cold)
+    corners = S.triangle_corners(moved.vertices, S.drawable_triangles(moved.vertices, moved.faces))
+    S.draw_depth_maps(corners, np.ascontiguousarray(frames.matrices), np.arange(len(frames)), 1, C.FILL_TOP_LEFT,
+                      S.FLOAT_EXACT_SNAP, cold)
     np.testing.assert_array_equal(cold.view(np.uint32), kept_moved.view(np.uint32))
     assert not np.array_equal(first, kept_moved)  # half the size: other maps
     del scene, moved

@@ -141,7 +141,7 @@ def test_a_failing_entry_is_retried_once_and_reported_without_stopping_the_other
             raise OSError("a transient failure")
         return original(entry, directory)
 
-    monkeypatch.setattr(sweep, "produce", counting)
+    monkeypatch.setattr(sweep.entry, "produce", counting)  # execute_entry calls it
     summary = sweep.run_sweep(spec, tmp_path / "store", workers=2, processes=False)
     plan = sweep.plan(sweep.parse_spec(spec))
     plane, huge, sphere = plan.keys
@@ -253,7 +253,7 @@ def test_the_core_does_not_import_dask():
 
 
 def test_a_store_the_workers_cannot_see_is_refused(tmp_path, monkeypatch):
-    monkeypatch.setattr(sweep, "_store_visible", lambda root, store_id: False)  # seen by in-process workers
+    monkeypatch.setattr(sweep.cluster, "store_visible", lambda root, store_id: False)  # seen by in-process workers
     with pytest.raises(HybridoccError, match="cannot see the store .* every worker shares, under the same path"):
         sweep.run_sweep({"fixed": TINY, "axes": {"scene": ["plane"]}}, tmp_path / "store", processes=False)
     assert not Store(tmp_path / "store").keys()

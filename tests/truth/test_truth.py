@@ -19,9 +19,9 @@ import pytest
 from hybridocc.cli import main as cli_main
 
 from hybridocc.model.camera import Camera, frame_bounds
-from hybridocc.errors import HybridoccError, ParameterError
+from hybridocc.errors import ParameterError
 from hybridocc.io import buffer_digest, read_exr
-from hybridocc.model.lights import sample_probe
+from hybridocc.stages.sampling import sample_probe
 from hybridocc.pipeline import LAYERS
 from hybridocc.model.probe import default_probe, uniform_probe
 from hybridocc.stages.raster import rasterize
@@ -266,7 +266,6 @@ def test_missing_embreex_is_a_clear_hybridocc_error(monkeypatch):
     monkeypatch.setitem(sys.modules, "embreex.rtcore_scene", None)
     with pytest.raises(truth.TruthDependencyError, match=r"hybridocc\[truth\]"):
         truth.RayCaster(plane_scene())
-    assert issubclass(truth.TruthDependencyError, HybridoccError)
 
 
 def test_error_metrics():

@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 import hybridocc as ho
-from hybridocc.formats.oracle import export
-from hybridocc.model.lights import sample_probe
+from hybridocc.formats.export import export
+from hybridocc.stages.sampling import sample_probe
 from hybridocc.model.probe import Probe, rotate_y
 from hybridocc.truth import render_truth
 from hybridocc.truth import _kernels as K

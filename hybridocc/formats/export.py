@@ -33,6 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._validate import check_int
 from .._version import __version__
 from ..colour import LUMINANCE, luminance
 from ..errors import InputFileError, ParameterError, ResourceError
@@ -41,16 +42,17 @@ from ..model.camera import Camera
 from ..model.lights import Lights
 from ..model.scene import Scene
 from ..model.texture import WRAP_MODES, Texture
-from ..pipeline import LAYERS, OUTPUT_FORMAT_VERSION, RenderSettings, apply_overrides, available_memory, render
+from ..inputs import apply_overrides, available_memory
+from ..pipeline import LAYERS, OUTPUT_FORMAT_VERSION, RenderSettings, render
 from ..scenes import get_scene
 from ..stages.shading import noise_shifts, noise_texture
-from ..stages.shadow import FIT_MARGIN, ShadowFrames, fit_light_frames, light_basis, render_shadow_maps
+from ..stages.shadow import FIT_MARGIN, ShadowFrames, fit_light_frames, light_view_projection, render_shadow_maps
 from ..stages.ssao import DEFAULT_BIAS_FRACTION, dither_rotations, filter_taps, ssao_kernel
 from .manifest import EXR_NAME, MANIFEST_NAME, ORACLE_NAME, PNG_NAME, claim_folder, library_versions
 from .render import stage_render
 
-__all__ = ["FORMAT", "FORMAT_VERSION", "ORACLE_NAME", "export", "oracle_arrays", "default_shadow_map_indices",
-           "parse_shadow_maps", "light_view_projection", "Export", "load_export"]
+__all__ = ["FORMAT", "FORMAT_VERSION", "ORACLE_NAME", "export", "export_arrays", "default_shadow_map_indices",
+           "parse_shadow_maps", "Export", "load_export"]
 
 FORMAT = "hybridocc-oracle"
 #: version of the export directory's layout (file names, arrays, oracle.json keys)
@@ -138,8 +140,7 @@ def parse_shadow_maps(text, n_lights):
     else:
         indices = list(text)
     for index in indices:
-        if isinstance(index, bool) or not isinstance(index, (int, np.integer)) or not 0 <= index < n_lights:
-            raise ParameterError(f"shadow-map index {index!r} is not a light index in [0, {n_lights - 1}]")
+        check_int("shadow-map index (a light index)", index, 0, n_lights - 1)
     return sorted({int(i) for i in indices})
 
 
@@ -165,43 +166,7 @@ def check_export_size(settings, n_maps, out_dir):
                             f"{free / 2**30:.1f} GiB free")
 
 
-def light_view_projection(frames, directions):
-    """A view and an orthographic projection per light that together give the map matrix.
-
-    ``view`` has rows (e1, e2, d) of the light basis (a camera at the origin looking along -d,
-    z_view = d.p = -t), ``projection`` maps the light's window to NDC x, y in [-1, 1] (with
-    y_ndc = 1 - 2 y_texel / R, so the usual window transform ``y_win = (1 - y_ndc) R / 2`` gives
-    texel rows) and t to NDC z in [0, 1].  ``viewport(projection @ view @ p)`` equals
-    ``frames.matrices @ p`` up to float64 rounding; the 3 x 4 map matrices are normative.
-
-    Returns
-    -------
-    views, projections : (N, 4, 4) float64
-    windows : (N, 6) float64, u0, u1, v0, v1, t0, t1
-    """
-    basis = light_basis(directions)  # rows e1, e2, -d
-    m = frames.matrices
-    size = frames.texel_size * frames.resolution
-    scale = frames.resolution / size
-    u0, v0 = -m[:, 0, 3] / scale, -m[:, 1, 3] / scale
-    t0 = -m[:, 2, 3] * frames.depth_range
-    n = len(m)
-    views = np.zeros((n, 4, 4))
-    views[:, 0, :3], views[:, 1, :3], views[:, 2, :3] = basis[:, 0], basis[:, 1], -basis[:, 2]
-    views[:, 3, 3] = 1.0
-    proj = np.zeros((n, 4, 4))
-    proj[:, 0, 0] = 2.0 / size
-    proj[:, 0, 3] = -2.0 * u0 / size - 1.0
-    proj[:, 1, 1] = -2.0 / size
-    proj[:, 1, 3] = 1.0 + 2.0 * v0 / size
-    proj[:, 2, 2] = -1.0 / frames.depth_range
-    proj[:, 2, 3] = -t0 / frames.depth_range
-    proj[:, 3, 3] = 1.0
-    windows = np.stack([u0, u0 + size, v0, v0 + size, t0, t0 + frames.depth_range], axis=1)
-    return views, proj, windows
-
-
-def oracle_arrays(result, scene, *, shadow_maps=None):
+def export_arrays(result, scene, *, shadow_maps=None):
     """Every exported array of a render, in memory: ``{name: numpy.ndarray}`` (see DESCRIPTIONS).
 
     Parameters
@@ -320,7 +285,7 @@ def export(out_dir, scene="default", probe=None, *, settings=None, camera=None, 
     check_export_size(resolved, 3 if indices is None else len(indices), out_dir)
     result = render(scene, probe, settings=resolved, camera=camera, probe_layout=probe_layout, progress=progress)
     scene_obj = getattr(result, "scene", None) or get_scene(scene)
-    arrays = oracle_arrays(result, scene_obj, shadow_maps=shadow_maps)
+    arrays = export_arrays(result, scene_obj, shadow_maps=shadow_maps)
     oracle = {
         "format": FORMAT, "format_version": FORMAT_VERSION, "output_format_version": OUTPUT_FORMAT_VERSION,
         "hybridocc_version": __version__, "settings": asdict(result.settings), "inputs": result.inputs,

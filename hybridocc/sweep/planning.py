@@ -1,0 +1,217 @@
+"""Planning a sweep: points -> entries, each with its method, settings, described inputs and the
+key of :mod:`hybridocc.formats.store` (docs/sweep.md, "Keys").
+"""
+import json
+import math
+import os
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
+
+from .._validate import check_text
+from ..animation.builtin import BUILTIN_ANIMATIONS
+from ..animation.render import get_animation
+from ..errors import HybridoccError, ParameterError
+from ..formats.export import parse_shadow_maps
+from ..formats.store import PARAMETER_ALIASES, entry_key
+from ..io.digest import json_default
+from ..inputs import resolve_probe
+from ..model.camera import frame_bounds
+from ..model.probe import uniform_probe
+from ..pipeline import OUTPUT_FORMAT_VERSION, RenderSettings
+from ..scenes import BUILTIN_SCENES, get_scene
+from ..truth.render import TruthSettings
+from .spec import METHODS, render_fields, truth_fields
+
+
+#: probe width of the named probe ``uniform`` (``uniform:R`` = radiance R)
+UNIFORM_PROBE_WIDTH = 256
+
+
+#: settings that change no output bit: left out of keys and parameters
+_PERFORMANCE_ONLY = ("shadow_batch_size", "ray_batch")
+
+
+#: TruthSettings fields that a truth level does not read (left at their defaults)
+_TRUTH_UNUSED = {"probe": ("lights",), "lights": ("samples", "repeats", "tolerance", "max_samples", "seed")}
+
+
+@dataclass(frozen=True)
+class Plan:
+    """``tasks`` (one per unique key, in spec order) and ``keys`` (the key of each spec point)."""
+
+    tasks: tuple
+    keys: tuple
+
+
+class _Resolver:
+    """Loads each scene, animation and probe once while planning."""
+
+    def __init__(self, base_dir):
+        self.base_dir = base_dir
+        self._scenes, self._animations, self._probes = {}, {}, {}
+
+    def source(self, text):
+        """A built-in name as is; a path made absolute against the spec's directory."""
+
+        if text in BUILTIN_SCENES or text in BUILTIN_ANIMATIONS:
+            return text
+        path = Path(self.base_dir, text)
+        if not path.is_file():
+            raise ParameterError(f"scene {text!r} is neither a built-in scene ({', '.join(BUILTIN_SCENES)}), a built-in "
+                                 f"animation ({', '.join(BUILTIN_ANIMATIONS)}) nor a mesh file")
+        return os.fspath(path.absolute())
+
+    def scene(self, source, crease_angle):
+        if (source, crease_angle) not in self._scenes:
+            self._scenes[source, crease_angle] = get_scene(source, crease_angle=crease_angle)
+        return self._scenes[source, crease_angle]
+
+    def animation(self, name):
+        if name not in self._animations:
+            self._animations[name] = get_animation(name)
+        return self._animations[name]
+
+    def probe_source(self, text, layout):
+        if text == "default" or text == "uniform" or text.startswith("uniform:"):
+            return text
+        path = Path(self.base_dir, text)
+        if not path.is_file():
+            raise ParameterError(f"probe {text!r} is neither 'default', 'uniform[:RADIANCE]' nor an EXR file")
+        return os.fspath(path.absolute())
+
+    def probe(self, source, layout):
+        if (source, layout) not in self._probes:
+            self._probes[(source, layout)] = resolve_probe_source(source, layout)
+        return self._probes[(source, layout)]
+
+
+def resolve_probe_source(source, layout="auto"):
+    """``(Probe or None, description)`` of a probe source: ``default``, ``uniform[:R]`` or a path."""
+
+    if source == "default":
+        return resolve_probe(None)
+    if source == "uniform" or source.startswith("uniform:"):
+        text = source.partition(":")[2] or "1.0"
+        try:
+            radiance = float(text)
+        except ValueError:
+            raise ParameterError(f"probe {source!r}: the radiance after 'uniform:' must be a number") from None
+        return resolve_probe(uniform_probe(radiance, width=UNIFORM_PROBE_WIDTH))
+    return resolve_probe(source, layout)
+
+
+def _text(point, name, default):
+    return check_text(name, point.get(name, default))
+
+
+def _settings_values(point, names):
+    values = {}
+    for name, value in point.items():
+        name = PARAMETER_ALIASES.get(name, name)
+        if name in names:
+            values[name] = value
+    if "size" in point:
+        size = point["size"]
+        if not (isinstance(size, list) and len(size) == 2):
+            raise ParameterError(f"size must be [width, height], got {size!r}")
+        if "width" in point or "height" in point:
+            raise ParameterError("give size or width/height, not both")
+        values["width"], values["height"] = size
+    return values
+
+
+_SHOWN = ("scene", "probe", "frame", "level", "lights", "shadow_res", "shadow_resolution", "ssao_samples", "seed",
+          "width", "height", "size", "samples")
+
+
+def describe_point(point):
+    """A short description of a point or of an entry's parameters (the usual axes, then the rest of a point)."""
+    shown = [k for k in _SHOWN if point.get(k) is not None]
+    if "shadow_resolution" not in point:  # a spec point, not an entry's full parameters: show all it gives
+        shown += [k for k in point if k not in _SHOWN and k != "method"]
+    return ", ".join(f"{k}={point[k]}" for k in shown)
+
+
+def plan(spec):
+    """The entries of ``spec``: validates every point (settings, scenes, probes, frames) and
+    computes its key.  Points with the same key (e.g. truths that differ only in a setting the
+    truth does not read) become one entry.  Raises a HybridoccError naming the first bad point."""
+
+    resolver = _Resolver(spec.base_dir)
+    tasks, keys, seen = [], [], set()
+    for number, point in enumerate(spec.points, 1):
+        where = f"entry {number} ({describe_point(point)})"
+        try:
+            method = _text(point, "method", "render")
+            if method not in METHODS:
+                raise ParameterError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
+            scene_text = _text(point, "scene", "default")
+            probe_text = _text(point, "probe", "default")
+            layout = _text(point, "probe_layout", "auto")
+            scene_source = resolver.source(scene_text)
+            probe_source = resolver.probe_source(probe_text, layout)
+            if method == "truth":
+                values = _settings_values(point, truth_fields())
+                level = values.get("level", TruthSettings.level)
+                for name in _TRUTH_UNUSED.get(level, ()):
+                    values.pop(name, None)
+                settings = TruthSettings(**values)
+            else:
+                settings = RenderSettings(**_settings_values(point, render_fields()))
+            frame = point.get("frame")
+            if scene_source in BUILTIN_ANIMATIONS:
+                if frame is None:
+                    raise ParameterError(f"scene {scene_source!r} is an animation: give the frame")
+                animation = resolver.animation(scene_source)
+                (frame,) = animation.frame_indices([frame])
+                scene = animation.frame(frame)
+                union = animation.bounds(None)
+                camera = frame_bounds(union, settings.width, settings.height)
+                if method != "truth" and settings.ssao_radius is None:
+                    d = union[1] - union[0]
+
+                    settings = replace(settings, ssao_radius=float(0.03 * math.sqrt(float(d @ d))))
+            elif frame is not None:
+                raise ParameterError(f"scene {scene_text!r} is not an animation: it has no frame")
+            else:
+                scene = resolver.scene(scene_source, settings.crease_angle)
+                camera = frame_bounds(scene.bounds, settings.width, settings.height)
+            _, probe_info = resolver.probe(probe_source, layout)
+            shadow_maps = point.get("shadow_maps")
+            if method == "export":
+                shadow_maps = parse_shadow_maps(shadow_maps, settings.lights)
+            elif shadow_maps is not None:
+                raise ParameterError("shadow_maps applies to method export only")
+        except HybridoccError as exc:
+            raise type(exc)(f"{where}: {exc}") from None
+        except TypeError as exc:  # a value of the wrong type for a settings field
+            raise ParameterError(f"{where}: {exc}") from None
+        settings_dict = {k: v for k, v in asdict(settings).items() if k not in _PERFORMANCE_ONLY}
+        if method == "truth":
+            for name in _TRUTH_UNUSED.get(settings.level, ()):
+                settings_dict.pop(name)
+        inputs = {"method": method, "output_format_version": OUTPUT_FORMAT_VERSION, "settings": settings_dict,
+                  "scene": {"geometry_sha256": scene.digest()},
+                  "probe": {"radiance_sha256": probe_info["radiance_sha256"], "layout": probe_info["layout"]},
+                  "camera": camera.to_dict()}
+        if method == "export":
+            inputs["shadow_maps"] = shadow_maps
+        inputs = _json_round_trip(inputs)
+        key = entry_key(inputs)
+        keys.append(key)
+        if key in seen:
+            continue
+        seen.add(key)
+        parameters = {"method": method, "scene": scene_text, "probe": probe_text, "probe_layout": layout,
+                      "frame": frame, **settings_dict}
+        if method == "export":
+            parameters["shadow_maps"] = shadow_maps
+        task = {"method": method, "scene": scene_source, "frame": frame, "probe": probe_source,
+                "probe_layout": layout, "settings": asdict(settings), "shadow_maps": shadow_maps}
+        tasks.append(_json_round_trip({"key": key, "inputs": inputs, "parameters": parameters, "task": task}))
+    return Plan(tuple(tasks), tuple(keys))
+
+
+def _json_round_trip(obj):
+    """``obj`` as it reads back from JSON (numpy scalars become Python numbers, tuples lists)."""
+    return json.loads(json.dumps(obj, default=json_default, allow_nan=False))
