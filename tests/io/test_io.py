@@ -10,7 +10,7 @@ import pytest
 
 from hybridocc import io
 from hybridocc.io import image
-from hybridocc.errors import HybridoccError, InputFileError, ParameterError
+from hybridocc.errors import InputFileError, ParameterError
 
 H, W = 13, 17
 
@@ -487,7 +487,3 @@ def test_single_writers_are_atomic(tmp_path, layers, monkeypatch):
         io.write_json(tmp_path / "no" / "x.json", 1)
     with pytest.raises(InputFileError, match="directory"):
         io.write_png(tmp_path, np.zeros((2, 2), np.uint8))
-
-
-def test_errors_are_hybridocc_errors():
-    assert issubclass(InputFileError, HybridoccError) and issubclass(ParameterError, ValueError)

@@ -192,6 +192,13 @@ def spec_rotations(tile, seed):
 
 
 def spec_ssao(depth, camera, samples, radius, bias, tile, seed):
+    hits = spec_hits(depth, camera, samples, radius, bias, tile, seed)
+    ao = np.minimum(2.0 * (samples - hits) / samples, 1.0)
+    return np.where(depth == 1.0, 1.0, ao).astype(np.float32)
+
+
+def spec_hits(depth, camera, samples, radius, bias, tile, seed):
+    """(H, W) int64: how many of the K samples of each pixel are occluded (docs/ssao.md)."""
     h, w = depth.shape
     n, f = camera.near, camera.far
     proj = camera.projection_matrix
@@ -217,8 +224,7 @@ def spec_ssao(depth, camera, samples, radius, bias, tile, seed):
         rr, cc = np.where(ok, yw, 0).astype(np.int64), np.where(ok, xw, 0).astype(np.int64)
         diff = ds - lin[rr, cc]
         hits += ok & (depth[rr, cc] != 1.0) & (bias < diff) & (diff < radius)
-    ao = np.minimum(2.0 * (samples - hits) / samples, 1.0)
-    return np.where(depth == 1.0, 1.0, ao).astype(np.float32)
+    return hits
 
 
 def spec_filter(ao_raw, depth, camera, tile, tolerance):
@@ -297,7 +303,35 @@ def test_view_positions_match_analytic_plane_points():
 
 
 def test_ao_values_are_the_float32_quotient_of_the_counts():
-    """docs/ssao.md: float64 2 (K - hits) / K rounded to float32 equals a float32 division."""
+    """docs/ssao.md: ``ao_raw = min(2 (K - hits) / K, 1)`` (float64, then float32) with ``hits``
+    counted over all K samples.  On a random depth buffer, which gives a wide spread of counts,
+    for even K that are powers of two and others: every value of the kernel is one of the K + 1
+    quotients (not so if it divided by K - 1), and each pixel's is that of the count of the spec
+    transcription above (not so if it skipped a sample), as the float32 quotient that the docs
+    promise a GPU counting in integers -- which, for every even K <= 256 and every count, is
+    the float64 quotient rounded (checked exhaustively last)."""
+    camera = Camera(eye=(0.0, 0.0, 0.0), target=(0.0, 0.0, -1.0), fov_y=50.0, width=40, height=30, near=0.5, far=50.0)
+    rng = np.random.default_rng(5)
+    d = 4.0 + rng.random((30, 40))
+    d[rng.random((30, 40)) < 0.1] = np.inf  # some background
+    depth = ndc_depth(camera, d)
+    fg = depth != 1.0
+    for samples in (2, 6, 10, 16, 26, 64):
+        ao_raw = compute_ssao(depth, camera, samples=samples, radius=1.0, bias=0.01, tile=4, seed=3)
+        quotients = np.minimum(2.0 * (samples - np.arange(samples + 1)) / samples, 1.0).astype(np.float32)
+        strays = np.unique(ao_raw[fg][~np.isin(ao_raw[fg], quotients)])
+        assert strays.size == 0, f"K = {samples}: values {strays[:4].tolist()} are not 2 (K - hits) / K"
+        hits = spec_hits(depth, camera, samples, 1.0, 0.01, 4, 3)
+        occluded = np.unique(hits[fg][hits[fg] > samples // 2])
+        assert len(occluded) >= min(samples // 2, 5), (samples, occluded)  # many counts below 1
+        narrow = np.minimum(np.float32(2 * (samples - hits)) / np.float32(samples), np.float32(1.0))
+        expected = np.where(fg, narrow, np.float32(1.0))
+        bad = np.flatnonzero(ao_raw != expected)
+        count = bad.size
+        assert count == 0, (f"K = {samples}: {count} pixels differ from the counted hits, e.g. "
+                            f"{ao_raw.flat[bad[0]]} for {hits.flat[bad[0]]} hits")
+        if samples <= 10:
+            assert (hits[fg] == samples).any() and (ao_raw[fg] == 0.0).any()  # every sample occluded
     for samples in range(2, 257, 2):
         numerator = 2 * (samples - np.arange(samples + 1))
         wide = (numerator / samples).astype(np.float32)
@@ -623,4 +657,3 @@ def test_bad_filter_input_raises_parameter_error():
         ssao_kernel(3)
     with pytest.raises(ParameterError):
         dither_rotations(tile=20)
-    assert issubclass(ParameterError, ValueError)

@@ -1,5 +1,7 @@
 """Supersampling (docs/spec.md "Supersampling"): K = 1 is the plain render, the box filter is
 the mean of the K x K render, an edge pixel gets its coverage fraction."""
+import sys
+
 import numpy as np
 import pytest
 
@@ -12,12 +14,52 @@ from helpers import pixel_area_on_ground, same_array_bits, top_camera
 SMALL = dict(lights=4, shadow_resolution=64, ssao_samples=4)
 
 
-def test_k1_is_bit_identical():
-    cam = ho.Camera((2.0, 2.0, 3.0), (0.0, 0.3, 0.0), width=24, height=18)
-    plain = ho.render("default", camera=cam, **SMALL)
+def spec_box_average(layer, k):
+    """docs/spec.md "Supersampling", written out here rather than taken from the module: each
+    output pixel's K x K samples summed in float64, i then j ascending, times 1 / K^2, float32."""
+    acc = np.zeros((layer.shape[0] // k, layer.shape[1] // k) + layer.shape[2:])
+    for i in range(k):
+        for j in range(k):
+            acc += layer[i::k, j::k].astype(np.float64)
+    return (acc * (1.0 / (k * k))).astype(np.float32)
+
+
+#: one frustum: cameras of several sizes are built from it here, not by the module's with_size
+FRUSTUM = dict(eye=(2.0, 2.0, 3.0), target=(0.0, 0.3, 0.0), up=(0.0, 1.0, 0.0), fov_y=40.0, near=0.1, far=100.0)
+
+
+def test_k1_is_bit_identical(monkeypatch):
+    """K = 1 is the plain render, held to what does not run through the K = 1 branch:
+
+    * the K = 1 render at W x H, reduced by the 2 x 2 box average written out above (and its
+      triangle ids sampled at (1, 1)), is bit for bit the K = 2 render at W/2 x H/2 of a camera
+      of the same frustum -- a K = 1 that moved, resized or filtered the picture would differ;
+    * with the module's box filter made to fail, supersample=1 (given or by default) still
+      renders ("K = 1 runs none of this") and returns its own camera.
+    """
+    cam = ho.Camera(**FRUSTUM, width=24, height=18)
+    half = ho.Camera(**FRUSTUM, width=12, height=9)
+    two = ho.render("default", camera=half, supersample=2, **SMALL)
+
+    def no_box_filter(*args, **kwargs):
+        raise AssertionError("supersample = 1 ran the box filter")
+
+    monkeypatch.setattr(sys.modules[reduce_buffers.__module__], "box_filter", no_box_filter)
     one = ho.render("default", camera=cam, supersample=1, **SMALL)
-    assert plain.buffers.keys() == one.buffers.keys()
-    assert all(same_array_bits(plain.buffers[k], one.buffers[k]) for k in plain.buffers)
+    plain = ho.render("default", camera=cam, **SMALL)
+    monkeypatch.undo()
+    assert one.settings.supersample == plain.settings.supersample == 1
+    assert one.camera == cam and two.camera == half
+    assert one.buffers.keys() == plain.buffers.keys() == two.buffers.keys()
+    for name, layer in one.buffers.items():
+        assert layer.shape[:2] == (18, 24), name
+        same = same_array_bits(layer, plain.buffers[name])
+        assert same, f"{name}: supersample=1 differs from the render without the option"
+        expected = layer[1::2, 1::2] if layer.dtype == np.int32 else spec_box_average(layer, 2)
+        same = same_array_bits(two.buffers[name], expected)
+        assert same, (f"{name}: the K = 2 render differs from the 2 x 2 box average of the K = 1 render at "
+                      f"{np.count_nonzero(two.buffers[name] != expected)} values")
+    assert len(np.unique(one.buffers["triangle_id"])) > 10 and np.ptp(one.buffers["final"]) > 0.1  # a real picture
 
 
 def test_box_filter_is_the_row_major_float64_mean():
