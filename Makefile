@@ -16,8 +16,8 @@ $(VENV)/.installed-test: pyproject.toml | $(BIN)/python
 	$(BIN)/python -m pip install --quiet -e '.[test,truth,dist,gl]'
 	touch $@
 
-demo: $(VENV)/.installed  ## render the built-in default scene into out/
-	$(BIN)/hybridocc render --out out
+demo: $(VENV)/.installed  ## render the built-in default scene into out/render/
+	$(BIN)/hybridocc render --out out/render
 
 test: $(VENV)/.installed-test  ## the whole suite, slow checks included, and the OpenGL client's tests
 	$(BIN)/python -m pytest

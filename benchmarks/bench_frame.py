@@ -5,7 +5,9 @@ the JIT (cache on disk after the first process) and then times ``repeats`` frame
 fastest.  With ``--baseline REV`` the package as it was at git revision REV (``git archive``
 into a temporary folder) runs too, in processes alternating with the working tree's, each
 keeping its fastest of ``--rounds`` processes: a before/after table measured under the same
-load.  Writes ``benchmarks/results/frame.md`` and ``frame.json``.
+load.  Writes ``benchmarks/results/frame.md`` and ``frame.json``, overwriting the last run: earlier
+runs are in git history (``git log -p -- benchmarks/results/frame.md``), so a new round commits
+``frame.md`` regenerated, not a file of its own (``--name`` is for scratch runs).
 
     python benchmarks/bench_frame.py                       # 128 and 512 lights at 512^2, 512 at 1024^2
     python benchmarks/bench_frame.py --baseline 1f02ffb    # and the same rows for that revision
@@ -100,7 +102,9 @@ def main():
     parser.add_argument("--baseline", help="also measure the package at this git revision, alternating")
     parser.add_argument("--quick", action="store_true", help="only 128 lights, one repeat, one round")
     parser.add_argument("--first", type=int, help="only the first N configurations")
-    parser.add_argument("--name", default="frame", help="results file stem (default: frame)")
+    parser.add_argument("--name", default="frame",
+                        help="results file stem, for a scratch run (default: frame; a round commits frame.md "
+                             "regenerated, earlier rounds are in its git history)")
     parser.add_argument("--one", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.one:
