@@ -7,6 +7,8 @@ oracle's inputs (stage tests) or with the previous stage's output (the whole fra
 shadow maps, one layer of a depth texture array per light, drawn and consumed in batches,
 and the global pass, its resolve, SSAO, the filter and the combination as fragment shaders.
 """
+import contextlib
+import hashlib
 import time
 from dataclasses import dataclass
 
@@ -144,9 +146,33 @@ class Renderer:
         self.p_combine = prog(full, shaders.COMBINE_FS)
         self.mirror = -1.0 if "fill_bottom_right" in self.bugs else 1.0
         self.timings = {}
-        self._scene = None
+        self._scene = None  # (content digest, g-buffer VAO, shadow VAO, the buffers under them)
+
+    def release(self):
+        """Release every GL object this renderer holds: its programs and the scene's buffers."""
+        self._drop_scene()
+        for prog in (self.p_gbuffer, self.p_shadow, self.p_global, self.p_resolve, self.p_ssao, self.p_filter,
+                     self.p_combine):
+            prog.release()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.release()
 
     # ------------------------------------------------------------------ helpers
+    @staticmethod
+    @contextlib.contextmanager
+    def _owned():
+        """``with self._owned() as own: tex = own(self._texture(...))``: every object passed to
+        ``own`` is released when the block ends, normally or by an exception."""
+        with contextlib.ExitStack() as stack:
+            def own(obj):
+                stack.callback(obj.release)
+                return obj
+            yield own
+
     @staticmethod
     def _set(prog, name, value):
         if name not in prog:
@@ -196,24 +222,44 @@ class Renderer:
                 self.ctx.blend_func = moderngl.ONE, moderngl.ONE
             else:
                 self.ctx.disable(moderngl.BLEND)
-            self.ctx.vertex_array(prog, []).render(moderngl.TRIANGLES, vertices=3)
+            vao = self.ctx.vertex_array(prog, [])
+            try:
+                vao.render(moderngl.TRIANGLES, vertices=3)
+            finally:
+                vao.release()
             self.ctx.disable(moderngl.BLEND)
         finally:
             gl.glBindFramebuffer(glraw.GL_FRAMEBUFFER, 0)
             gl.delete_framebuffer(fbo)
 
     def _scene_buffers(self, inp):
-        key = (id(inp.vertices), id(inp.indices))
+        """The scene's vertex arrays, uploaded once per scene.  Keyed by the arrays' contents (an
+        ``id()`` is reused by the next array once the first is freed, and an array may be changed
+        in place); the previous scene's buffers are released when another scene comes."""
+        arrays = {"in_position": _f4(inp.vertices), "in_normal": _f4(inp.normals), "in_albedo": _f4(inp.albedo)}
+        indices = np.ascontiguousarray(inp.indices, np.uint32)
+        digest = hashlib.blake2b(digest_size=16)
+        for a in (*arrays.values(), indices):
+            digest.update(repr(a.shape).encode())
+            digest.update(a.tobytes())
+        key = digest.digest()
         if self._scene is None or self._scene[0] != key:
-            vbo = {n: self.ctx.buffer(_f4(a).tobytes()) for n, a in
-                   (("in_position", inp.vertices), ("in_normal", inp.normals), ("in_albedo", inp.albedo))}
-            ibo = self.ctx.buffer(np.ascontiguousarray(inp.indices, np.uint32).tobytes())
+            self._drop_scene()
+            vbo = {n: self.ctx.buffer(a.tobytes()) for n, a in arrays.items()}
+            ibo = self.ctx.buffer(indices.tobytes())
             g = self.ctx.vertex_array(self.p_gbuffer, [(vbo[n], "3f", n) for n in vbo], index_buffer=ibo,
                                       index_element_size=4)
             s = self.ctx.vertex_array(self.p_shadow, [(vbo["in_position"], "3f", "in_position")], index_buffer=ibo,
                                       index_element_size=4)
-            self._scene = (key, g, s)
+            self._scene = (key, g, s, (*vbo.values(), ibo))
         return self._scene[1], self._scene[2]
+
+    def _drop_scene(self):
+        if self._scene is not None:
+            _, g, s, buffers = self._scene
+            self._scene = None
+            for obj in (g, s, *buffers):
+                obj.release()
 
     def _to_image(self, a):
         """Framebuffer memory (row 0 at the bottom) to the spec's [row, col] (row 0 at the top);
@@ -228,9 +274,16 @@ class Renderer:
     # ------------------------------------------------------------------ stages
     def gbuffer(self, inp):
         """Rasterize the scene: depth (H, W) f4, normal, albedo (H, W, 3) f4, triangle_id (H, W) i4."""
-        ctx, gl, w, h = self.ctx, self.gl, inp.width, inp.height
+        w, h = inp.width, inp.height
         vao, _ = self._scene_buffers(inp)
-        targets = [self._target(w, h, 1), self._target(w, h, 4), self._target(w, h, 4), self._target(w, h, 1, "i4")]
+        with self._owned() as own:
+            targets = [own(self._target(w, h, 1)), own(self._target(w, h, 4)), own(self._target(w, h, 4)),
+                       own(self._target(w, h, 1, "i4"))]
+            out = self._draw_gbuffer(inp, vao, targets)
+        return {k: self._to_image(v) for k, v in out.items()}
+
+    def _draw_gbuffer(self, inp, vao, targets):
+        ctx, gl, w, h = self.ctx, self.gl, inp.width, inp.height
         depth = gl.depth_texture(w, h)
         fbo = gl.framebuffer([t.glo for t in targets], depth=depth)
         try:
@@ -252,11 +305,8 @@ class Renderer:
             gl.glBindFramebuffer(glraw.GL_FRAMEBUFFER, 0)
             gl.delete_framebuffer(fbo)
             gl.delete_texture(depth)
-        out = {"depth": self._read(targets[0], 1), "normal": self._read(targets[1], 3),
-               "albedo": self._read(targets[2], 3), "triangle_id": self._read(targets[3], 1, np.int32)}
-        for t in targets:
-            t.release()
-        return {k: self._to_image(v) for k, v in out.items()}
+        return {"depth": self._read(targets[0], 1), "normal": self._read(targets[1], 3),
+                "albedo": self._read(targets[2], 3), "triangle_id": self._read(targets[3], 1, np.int32)}
 
     def _draw_maps(self, inp, tex, lights):
         """Rasterize the maps of ``lights`` into layers 0.. of the depth texture array ``tex``."""
@@ -305,7 +355,7 @@ class Renderer:
 
         ``gbuf`` holds depth, normal, albedo, triangle_id; ``maps`` (N, R, R), if given, are
         uploaded instead of rasterized (to test the lookup alone)."""
-        w, h, n, r = inp.width, inp.height, len(directions), inp.resolution
+        w, h, n = inp.width, inp.height, len(directions)
         weight = host.luminance(irradiance, bugs=self.bugs)
         lights = np.zeros((n, 6, 4), np.float32)
         lights[:, 0, :3] = directions
@@ -314,17 +364,28 @@ class Renderer:
         lights[:, 2:5] = inp.shadow_matrices
         lights[:, 5, 0], lights[:, 5, 1] = inp.texel_size, inp.depth_range
         lights[:, 5, 2:] = inp.shifts
-        ssbo = self.ctx.buffer(lights.tobytes())
-        ssbo.bind_to_storage_buffer(0)
-        tex = {"depth_tex": self._texture(gbuf["depth"]), "normal_tex": self._texture(gbuf["normal"]),
-               "id_tex": self._texture(gbuf["triangle_id"], "i4"), "noise_tex": self._texture(inp.noise)}
-        rgbw, visible = self._target(w, h, 4), self._target(w, h, 4)
+        with self._owned() as own:
+            ssbo = own(self.ctx.buffer(lights.tobytes()))
+            ssbo.bind_to_storage_buffer(0)
+            tex = {"depth_tex": own(self._texture(gbuf["depth"])), "normal_tex": own(self._texture(gbuf["normal"])),
+                   "id_tex": own(self._texture(gbuf["triangle_id"], "i4")), "noise_tex": own(self._texture(inp.noise))}
+            albedo = own(self._texture(gbuf["albedo"]))
+            rgbw, visible = own(self._target(w, h, 4)), own(self._target(w, h, 4))
+            outputs = [own(self._target(w, h, 4)), own(self._target(w, h, 1)), own(self._target(w, h, 4))]
+            return self._light_loop(inp, n, maps, tex, albedo, rgbw, visible, outputs)
+
+    def _light_loop(self, inp, n, maps, tex, albedo, rgbw, visible, outputs):
+        """The accumulation over batches of maps into ``rgbw``, ``visible``, then the resolve pass
+        into ``outputs`` (global, visibility, position targets), read back."""
+        w, h, r = inp.width, inp.height, inp.resolution
         fbo = self.gl.framebuffer([rgbw.glo, visible.glo])
-        self.gl.glBindFramebuffer(glraw.GL_FRAMEBUFFER, fbo)
-        self.gl.clear_color(0, (0.0, 0.0, 0.0, 0.0))
-        self.gl.clear_color(1, (0.0, 0.0, 0.0, 0.0))
-        self.gl.glBindFramebuffer(glraw.GL_FRAMEBUFFER, 0)
-        self.gl.delete_framebuffer(fbo)
+        try:
+            self.gl.glBindFramebuffer(glraw.GL_FRAMEBUFFER, fbo)
+            self.gl.clear_color(0, (0.0, 0.0, 0.0, 0.0))
+            self.gl.clear_color(1, (0.0, 0.0, 0.0, 0.0))
+        finally:
+            self.gl.glBindFramebuffer(glraw.GL_FRAMEBUFFER, 0)
+            self.gl.delete_framebuffer(fbo)
         p = self.p_global
         self._camera_uniforms(p, inp)
         v2w = np.eye(4)
@@ -355,18 +416,14 @@ class Renderer:
             finally:
                 self.gl.delete_texture(array)
         self.timings["lights"] = time.perf_counter() - clock
-        out_g, out_v, out_p = self._target(w, h, 4), self._target(w, h, 1), self._target(w, h, 4)
+        out_g, out_v, out_p = outputs
         q = self.p_resolve
         self._camera_uniforms(q, inp)
         self._set(q, "view_to_world", _f4(v2w.T))
         self._fullscreen(q, [out_g, out_v, out_p],
-                         {"rgbw_tex": rgbw, "visible_tex": visible, "albedo_tex": self._texture(gbuf["albedo"]),
+                         {"rgbw_tex": rgbw, "visible_tex": visible, "albedo_tex": albedo,
                           "id_tex": tex["id_tex"], "depth_tex": tex["depth_tex"]}, w, h)
-        result = {"global": self._read(out_g, 3), "visibility": self._read(out_v, 1), "position": self._read(out_p, 3)}
-        for t in (*tex.values(), rgbw, visible, out_g, out_v, out_p):
-            t.release()
-        ssbo.release()
-        return result
+        return {"global": self._read(out_g, 3), "visibility": self._read(out_v, 1), "position": self._read(out_p, 3)}
 
     def ssao(self, inp, depth):
         """ao_raw (H, W) float32 from the depth buffer (docs/ssao.md, section 6)."""
@@ -376,9 +433,6 @@ class Renderer:
         t = inp.rotations.shape[0]
         rot = np.zeros((t * t * 3, 4), np.float32)
         rot[:, :3] = inp.rotations.reshape(-1, 3)
-        kb, rb = self.ctx.buffer(k.tobytes()), self.ctx.buffer(rot.tobytes())
-        kb.bind_to_storage_buffer(1)
-        rb.bind_to_storage_buffer(2)
         p = self.p_ssao
         self._camera_uniforms(p, inp)
         radius = inp.ssao_radius * (2.0 if "ssao_radius_doubled" in self.bugs else 1.0)
@@ -386,12 +440,12 @@ class Renderer:
         self._set(p, "bias", float(inp.ssao_bias))
         self._set(p, "samples", len(inp.kernel))
         self._set(p, "tile", int(t))
-        out, dtex = self._target(w, h, 1), self._texture(depth)
-        self._fullscreen(p, [out], {"depth_tex": dtex}, w, h)
-        ao = self._read(out, 1)
-        for o in (out, dtex, kb, rb):
-            o.release()
-        return ao
+        with self._owned() as own:
+            own(self.ctx.buffer(k.tobytes())).bind_to_storage_buffer(1)
+            own(self.ctx.buffer(rot.tobytes())).bind_to_storage_buffer(2)
+            out, dtex = own(self._target(w, h, 1)), own(self._texture(depth))
+            self._fullscreen(p, [out], {"depth_tex": dtex}, w, h)
+            return self._read(out, 1)
 
     def filter(self, inp, ao_raw, depth):
         """ao (H, W) float32: the edge-aware tent filter (docs/ssao.md, section 7)."""
@@ -406,21 +460,18 @@ class Renderer:
         self._set(p, "taps", padded)
         self._set(p, "half_width", len(taps) // 2)
         self._set(p, "tolerance", float(inp.depth_tolerance))
-        out, dtex, atex = self._target(w, h, 1), self._texture(depth), self._texture(ao_raw)
-        self._fullscreen(p, [out], {"depth_tex": dtex, "ao_tex": atex}, w, h)
-        ao = self._read(out, 1)
-        for o in (out, dtex, atex):
-            o.release()
-        return ao
+        with self._owned() as own:
+            out, dtex, atex = own(self._target(w, h, 1)), own(self._texture(depth)), own(self._texture(ao_raw))
+            self._fullscreen(p, [out], {"depth_tex": dtex, "ao_tex": atex}, w, h)
+            return self._read(out, 1)
 
     def combine(self, inp, global_image, ao):
         """final (H, W, 3) float32 = global x ao."""
-        out, g, a = self._target(inp.width, inp.height, 4), self._texture(global_image), self._texture(ao)
-        self._fullscreen(self.p_combine, [out], {"global_tex": g, "ao_tex": a}, inp.width, inp.height)
-        final = self._read(out, 3)
-        for o in (out, g, a):
-            o.release()
-        return final
+        with self._owned() as own:
+            out = own(self._target(inp.width, inp.height, 4))
+            g, a = own(self._texture(global_image)), own(self._texture(ao))
+            self._fullscreen(self.p_combine, [out], {"global_tex": g, "ao_tex": a}, inp.width, inp.height)
+            return self._read(out, 3)
 
     def lights(self, inp):
         """(directions, irradiance) sampled from the probe on the host (the built-in default probe);

@@ -8,9 +8,9 @@ Layers of the oracle's render (depth ... final) use ``hybridocc.oracle.compare.D
   the oracle on 0 pixels of every configuration here.  The default ``triangle_id``
   tolerance cannot see a fill-rule change (a one-pixel shift of an edge is what its position
   tolerance forgives), this check can.
-* ``shadow_maps``: every exported map as one image, 0.1 % of texels may fail; threshold
-  5e-3 in depth (measured up to 3.7e-3: a GPU interpolates depth over its own float32
-  vertex positions, see docs/oracle.md), position tolerance 1 texel.
+* ``shadow_maps``: every exported map as one image: depth threshold 2e-4, position tolerance
+  1 texel, and 0.1 % of texels may fail (measured: 0.031 % of texels over 2e-4, the worst
+  3.7e-3 -- a GPU interpolates depth over its own float32 vertex positions; docs/oracle.md).
 * ``lights``: the lights' irradiance, relative 1e-9 (the host sums the same float64
   products; measured 2.2e-16).
 """

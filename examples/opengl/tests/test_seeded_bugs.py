@@ -5,8 +5,8 @@ Each bug of ``hybridocc_gl.BUGS`` is one switch (``Renderer(bugs={name})`` or
 every layer the oracle renders, plus coverage, shadow maps and lights) the correct client
 passes every check on every configuration, and every bug fails at least one layer it
 touches and none it does not.  ``DETECTED_ON`` is the first configuration (in the order of
-bug_table.py's sweep) on which the bug fails; the full table is in README.md and
-docs/oracle.md (``python bug_table.py`` regenerates it).
+measure.py's sweep) on which the bug fails; the full table is in README.md and
+docs/oracle.md (``python examples/opengl/measure.py --bugs-only`` regenerates it).
 """
 import pytest
 
