@@ -51,7 +51,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .._validate import check_int, check_real
+from .._validate import check_int, check_optional_int, check_real
 from ..errors import NonFiniteError, ParameterError
 from ._window_match import window_matches
 from .pictures import heat_map
@@ -140,18 +140,10 @@ class Tolerance:
         for name in ("max_abs", "max_rel"):
             value = getattr(self, name)
             object.__setattr__(self, name, check_real(name, value, 0.0))
-        for name, optional in (("max_ulp", True), ("position_tolerance", False)):
-            value = getattr(self, name)
-            if optional and value is None:
-                continue
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
-                raise ParameterError(f"{name} must be an integer >= 0, got {value!r}")
-            object.__setattr__(self, name, int(value))
-        value = self.max_failing_fraction
-        if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) or not (
-                0.0 <= value <= 1.0):
-            raise ParameterError(f"max_failing_fraction must be a number in [0, 1], got {value!r}")
-        object.__setattr__(self, "max_failing_fraction", float(value))
+        object.__setattr__(self, "max_ulp", check_optional_int("max_ulp", self.max_ulp, 0))
+        object.__setattr__(self, "position_tolerance", check_int("position_tolerance", self.position_tolerance, 0))
+        object.__setattr__(self, "max_failing_fraction",
+                           check_real("max_failing_fraction", self.max_failing_fraction, 0.0, 1.0))
         _parse_data_range(self.data_range)
 
     def replace(self, **changes):
