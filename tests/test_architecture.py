@@ -68,3 +68,40 @@ def test_every_module_imports():
     for info in pkgutil.walk_packages([str(ROOT)], prefix="hybridocc."):
         if info.name not in optional and not info.name.endswith("__main__"):
             importlib.import_module(info.name)
+
+
+#: the one-concept-a-file bound (issue 31): a module over it holds more than one topic
+MAX_MODULE_LINES = 700
+
+
+def test_no_module_is_over_the_line_bound():
+    long = {str(p.relative_to(ROOT)): n for p in ROOT.rglob("*.py")
+            if (n := len(p.read_text().splitlines())) > MAX_MODULE_LINES}
+    assert not long, f"modules over {MAX_MODULE_LINES} lines (split them by concept): {long}"
+
+
+def test_no_private_name_is_imported_across_modules():
+    """What two modules share is public in the one that owns it (docs/architecture.md); the
+    private kernel modules are imported as modules, by their own stage."""
+    found = []
+    for path in sorted(ROOT.rglob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom) and (node.level or (node.module or "").startswith("hybridocc")):
+                found += [f"{path.relative_to(ROOT)}:{node.lineno} {alias.name}" for alias in node.names
+                          if alias.name.startswith("_") and not alias.name.endswith("_kernels")
+                          and alias.name not in ("__version__", "_setup_math")]
+    assert not found, "private names imported from another module: " + ", ".join(found)
+
+
+def test_numba_flags_are_set_in_jit_only():
+    """Every Numba decorator outside _jit.py is one of _jit's or takes its JIT_OPTIONS."""
+    found = []
+    for path in sorted(ROOT.rglob("*.py")):
+        if path.name == "_jit.py":
+            continue
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Call) and getattr(node.func, "attr", getattr(node.func, "id", "")) in (
+                    "njit", "jit", "vectorize", "guvectorize", "stencil"):
+                if not any(k.arg is None and getattr(k.value, "id", "") == "JIT_OPTIONS" for k in node.keywords):
+                    found.append(f"{path.relative_to(ROOT)}:{node.lineno}")
+    assert not found, "Numba decorators with flags of their own: " + ", ".join(found)

@@ -33,7 +33,7 @@ from ..errors import InputFileError, ParameterError
 from ..model.scene import Scene
 from ..scenes.build import grid
 from .model import DEFAULT_FPS, AnimatedObject, Animation, ObjectAnimation, compose, rotation_matrix, translation_matrix
-from .sequences import _GLOB_MAGIC, load_mesh_sequence
+from .sequences import GLOB_MAGIC, load_mesh_sequence
 
 #: every built-in animation loops with this period, in seconds
 PERIOD_S = 2.0
@@ -291,7 +291,7 @@ def get_animation(spec, *, fps=DEFAULT_FPS):
     for item in items:
         if isinstance(item, str) and item in BUILTIN_ANIMATIONS:
             raise ParameterError(f"built-in animation {item!r} cannot be mixed with mesh files")
-        if isinstance(item, (str, os.PathLike)) and not _GLOB_MAGIC.search(os.fspath(item)) \
+        if isinstance(item, (str, os.PathLike)) and not GLOB_MAGIC.search(os.fspath(item)) \
                 and not os.path.exists(item) and not os.path.splitext(os.fspath(item))[1]:
             raise InputFileError(f"{os.fspath(item)!r} is neither a built-in animation "
                                  f"({', '.join(sorted(BUILTIN_ANIMATIONS))}) nor an existing mesh file")

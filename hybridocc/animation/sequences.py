@@ -16,7 +16,8 @@ from ..model.scene import Scene, load_scene
 SEQUENCE_CREASE_ANGLE = 180.0
 from .model import DEFAULT_FPS, Animation
 
-_GLOB_MAGIC = re.compile(r"[*?\[]")
+#: the characters that make a scene argument a glob pattern (shared with animation.builtin)
+GLOB_MAGIC = re.compile(r"[*?\[]")
 
 
 def _natural_key(path):
@@ -33,7 +34,7 @@ def _expand(items):
             paths.append(item)
             continue
         text = os.fspath(item)
-        if _GLOB_MAGIC.search(text):
+        if GLOB_MAGIC.search(text):
             matches = sorted((m for m in glob.glob(text) if os.path.isfile(m)), key=_natural_key)
             if not matches:
                 raise InputFileError(f"no mesh files match {text!r}")
