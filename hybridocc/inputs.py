@@ -25,7 +25,8 @@ from .scenes import BUILTIN_SCENES, get_scene
 
 def resolve_scene(scene, crease_angle=DEFAULT_CREASE_ANGLE):
     """``(Scene, description)`` from a Scene, a built-in name or a mesh path (loaded with
-    ``crease_angle``)."""
+    ``crease_angle``); a textured scene's description also records ``textures_sha256``
+    (:meth:`~hybridocc.model.scene.Scene.texture_digest`)."""
     if isinstance(scene, Scene):
         info = {"source": "array"}
     elif str(scene) in BUILTIN_SCENES:
@@ -38,6 +39,8 @@ def resolve_scene(scene, crease_angle=DEFAULT_CREASE_ANGLE):
         info["absolute_path"] = os.path.abspath(info["source"])
     info.update(name=resolved.name, triangles=int(resolved.triangle_count), vertices=int(len(resolved.vertices)),
                 geometry_sha256=resolved.digest())
+    if resolved.textures:  # the images alone too: a changed texture file is named as such, not as geometry
+        info["textures_sha256"] = resolved.texture_digest()
     return resolved, info
 
 
@@ -159,6 +162,15 @@ def available_memory():
     except OSError:
         pass
     return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+
+
+def describe_bytes(n):
+    """A byte count with the precision it needs: ``64.0 GiB``, ``8.0 KiB``, ``1000 bytes`` (a
+    message that said "0.0 GiB" on both sides of a comparison said nothing)."""
+    for unit, scale in (("GiB", 2**30), ("MiB", 2**20), ("KiB", 2**10)):
+        if n >= scale:
+            return f"{n / scale:.1f} {unit}"
+    return f"{int(n)} bytes"
 
 
 def stopwatch(timings):

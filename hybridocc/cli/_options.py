@@ -5,7 +5,7 @@ from ..errors import ParameterError
 from ..model.camera_spec import parse_camera
 from ..pipeline import RenderSettings
 
-__all__ = ["add_scene_argument", "add_probe_options", "add_view_options", "add_settings_options",
+__all__ = ["add_scene_argument", "add_asset_option", "add_probe_options", "add_view_options", "add_settings_options",
            "add_render_options", "settings_from_args", "camera_from_args", "default_out", "add_picture_options",
     "exposure_from_args"]
 
@@ -13,10 +13,20 @@ _DEFAULTS = RenderSettings()
 
 
 def add_scene_argument(parser, *, extra=""):
-    """The optional SCENE positional: a built-in name or a mesh file."""
+    """The optional SCENE positional: a built-in name or a mesh file; and --allow-outside-assets."""
     parser.add_argument("scene", nargs="?", default="default",
                         help=f"built-in scene (default, sphere, plane, fins){extra} or a mesh file trimesh can load "
                              "(OBJ, PLY, STL, OFF, GLB/glTF) (default: %(default)s)")
+    add_asset_option(parser)
+
+
+def add_asset_option(parser):
+    """--allow-outside-assets: every command that reads mesh files takes it; the command line
+    enters :func:`hybridocc.model.scene.trusted_assets` around the command when it is given."""
+    parser.add_argument("--allow-outside-assets", action="store_true",
+                        help="let a mesh file name textures and material libraries outside its own folder "
+                             "(absolute paths, ../); refused by default, as a hostile file could name any file "
+                             "readable here; only for trusted files")
 
 
 def add_probe_options(parser):

@@ -12,17 +12,31 @@ message naming what was expected, and turns OpenCV's BGR into RGB.
   above the texel's largest channel, so a channel's quantisation error is below
   ``2^(E - 8) <= max(r, g, b) / 128``.
 * PFM: float32 values, exact; a grey map is copied into R, G and B.
+
+Before OpenCV decodes anything, :func:`read_hdr_size` reads the image size from the header
+(RGBE: the resolution line after the blank line, ``-Y H +X W``; PFM: the second and third
+tokens), and a size beyond :data:`MAX_HDR_SIDE` per side or :data:`MAX_HDR_PIXELS` in all (a
+16384 x 8192 lat-long probe, the largest a probe may be, as for EXR) is refused: a few bytes
+of header could otherwise ask for gigabytes.  A PFM whose file is shorter than its header's
+size needs is refused as truncated.
 """
 import os
+import re
 
 import numpy as np
 
 from ..errors import InputFileError
 
-__all__ = ["HDR_SUFFIXES", "sniff_image_kind", "read_hdr_rgb"]
+__all__ = ["HDR_SUFFIXES", "MAX_HDR_SIDE", "MAX_HDR_PIXELS", "sniff_image_kind", "read_hdr_size", "read_hdr_rgb"]
 
 #: file name suffixes of the formats :func:`read_hdr_rgb` reads
 HDR_SUFFIXES = (".hdr", ".pic", ".pfm")
+#: largest side read: a probe's largest (model.probe.MAX_PROBE_SIDE)
+MAX_HDR_SIDE = 16384
+#: largest pixel count read: a 16384 x 8192 lat-long probe (io.exr.MAX_EXR_PIXELS)
+MAX_HDR_PIXELS = 16384 * 8192
+_HEADER_BYTES = 1 << 16  # a Radiance header longer than this is not one
+_RGBE_RESOLUTION = re.compile(rb"([-+])([XY]) +(\d+) +([-+])([XY]) +(\d+)")
 
 _EXR_MAGIC = b"\x76\x2f\x31\x01"
 
@@ -57,6 +71,41 @@ def sniff_image_kind(path):
     return None
 
 
+def read_hdr_size(path, kind):
+    """``(width, height)`` of a Radiance RGBE (``kind`` "rgbe") or PFM ("pfm") file from its
+    header alone; InputFileError for a header that does not give one, a size beyond
+    MAX_HDR_SIDE / MAX_HDR_PIXELS, or a PFM shorter than its size needs."""
+    name = "Radiance RGBE" if kind == "rgbe" else "PFM"
+    with open(path, "rb") as f:
+        head = f.read(_HEADER_BYTES)
+    if kind == "rgbe":
+        end = head.find(b"\n\n")  # the header ends with a blank line; the resolution line follows
+        match = _RGBE_RESOLUTION.match(head, end + 2) if end >= 0 else None
+        if match is None or match.group(2) == match.group(5):
+            raise InputFileError(f"{path!r}: bad or truncated {name} file (no resolution line such as '-Y 512 +X 1024' "
+                                 "after the header)")
+        sizes = {match.group(2): int(match.group(3)), match.group(5): int(match.group(6))}
+        width, height = sizes[b"X"], sizes[b"Y"]
+    else:
+        tokens = head[:256].split()
+        try:
+            width, height = int(tokens[1]), int(tokens[2])
+            float(tokens[3])
+        except (IndexError, ValueError):
+            raise InputFileError(f"{path!r}: bad or truncated {name} file (its header gives no width, height and "
+                                 "scale)") from None
+    if not (1 <= width <= MAX_HDR_SIDE and 1 <= height <= MAX_HDR_SIDE) or width * height > MAX_HDR_PIXELS:
+        raise InputFileError(f"{path!r}: {name} header says {width} x {height} pixels, beyond the {MAX_HDR_SIDE} per "
+                             f"side / {MAX_HDR_PIXELS} pixels a probe may have (corrupt, or too large); "
+                             "refused before decoding")
+    if kind == "pfm":
+        need = width * height * (3 if head[:2] == b"PF" else 1) * 4
+        if os.path.getsize(path) < need:
+            raise InputFileError(f"{path!r}: bad or truncated PFM file (its header says {width} x {height}, "
+                                 f"{need} bytes of pixels, but the file holds {os.path.getsize(path)} bytes)")
+    return width, height
+
+
 def read_hdr_rgb(path):
     """The linear RGB pixels of a Radiance RGBE or PFM file, (H, W, 3) float32, row 0 at the top.
 
@@ -72,6 +121,7 @@ def read_hdr_rgb(path):
     if kind not in ("rgbe", "pfm"):
         raise InputFileError(f"{path!r} is not a Radiance RGBE (.hdr, .pic: starts with '#?') or PFM "
                              "(starts with 'PF' / 'Pf') file")
+    read_hdr_size(path, kind)  # refuses a huge or corrupt size before anything is decoded
     cv2 = _cv2()
     try:
         image = cv2.imread(path, cv2.IMREAD_UNCHANGED)

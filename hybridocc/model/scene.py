@@ -25,8 +25,14 @@ factor as per-vertex albedo plus ``uv``, ``face_texture`` and ``textures``, samp
 the G-buffer (:mod:`hybridocc.stages.texture`, docs/spec.md "Textures").  Otherwise albedo is,
 in order of preference: vertex colours, the material's base/diffuse colour, else 0.8 grey;
 these colours in files are taken as sRGB-encoded and converted to linear.
+
+The files a mesh file names (textures, material libraries, buffers) must lie in its folder
+unless the file is trusted: ``load_scene(..., allow_outside_assets=True)`` for one call, or
+:func:`trusted_assets` for every load in the process while it is entered (what the command
+line's ``--allow-outside-assets`` does); see :mod:`hybridocc.model.texture_files`.
 """
 import hashlib
+import os
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -36,6 +42,8 @@ import numpy as np
 from .._validate import check_path, check_real
 from ..colour import decode_srgb_codes
 from ..errors import HybridoccWarning, InputFileError, SceneError
+from ..io import check_input_file
+from .assets import outside_assets_allowed, trusted_assets  # noqa: F401  (trusted_assets: public here too)
 from .crease import crease_split
 from .scene_files import check_scene_file
 from .texture import Texture
@@ -44,6 +52,10 @@ from .texture_files import file_texture_info, mesh_texture
 DEFAULT_ALBEDO = 0.8
 #: largest accepted |vertex coordinate|: its square, 1e36, still fits float32 (max 3.4e38)
 MAX_COORDINATE = 1e18
+#: the smallest accepted extent (the largest side of the bounding box): its square, 1e-36, is
+#: still a normal float32 (smallest 1.2e-38), as the squared lengths of shading and SSAO need;
+#: below it shadows and occlusion vanish (tested)
+MIN_EXTENT = 1e-18
 #: the largest |u|, |v| accepted (texel indices stay exact integers in float64)
 MAX_UV = 2.0 ** 20
 
@@ -85,6 +97,10 @@ class Scene:
             raise SceneError(f"scene {self.name!r}: albedo must lie in [0, 1]")
         if not _any_triangle_has_area(v, f):
             raise SceneError(f"scene {self.name!r}: all {len(f)} triangles are degenerate (zero area)")
+        extent = float((v.max(axis=0).astype(np.float64) - v.min(axis=0)).max())
+        if extent < MIN_EXTENT:
+            raise SceneError(f"scene {self.name!r}: its bounding box spans only {extent:.3g}, below the supported "
+                             f"{MIN_EXTENT:.0e} (squared lengths would underflow float32); rescale it")
         zero = ((n[:, 0] * n[:, 0] + n[:, 1] * n[:, 1]) + n[:, 2] * n[:, 2]) < 1e-12
         if zero.any():
             raise SceneError(f"scene {self.name!r}: {int(zero.sum())} vertex normals are zero (first: vertex "
@@ -105,6 +121,8 @@ class Scene:
             return
         if not all(isinstance(t, Texture) for t in textures):
             raise SceneError(f"scene {self.name!r}: textures must be hybridocc Texture objects")
+        if self.uv is not None and np.iscomplexobj(self.uv):  # float32 would drop the imaginary part
+            raise SceneError(f"scene {self.name!r}: uv must be real numbers, got complex values")
         uv = np.array(self.uv, np.float32, order="C", copy=True) if self.uv is not None else None
         if uv is None or uv.shape != (len(self.vertices), 2):
             raise SceneError(f"scene {self.name!r}: uv must have shape ({len(self.vertices)}, 2), got "
@@ -152,6 +170,18 @@ class Scene:
         object.__setattr__(self, "_digest", h.hexdigest())  # frozen dataclass: not a field
         return self._digest
 
+    def texture_digest(self):
+        """SHA-256 over the wrap modes and little-endian bytes of every texture image, in order, or
+        None for a scene without textures: recorded beside :meth:`digest` (which covers them too),
+        so that a changed texture file is told from changed geometry."""
+        if not self.textures:
+            return None
+        h = hashlib.sha256()
+        for texture in self.textures:
+            h.update(f"{texture.wrap_s},{texture.wrap_t};".encode())
+            h.update(np.ascontiguousarray(texture.image).astype("<f4").tobytes())
+        return h.hexdigest()
+
     def __repr__(self):
         lo, hi = self.bounds
         return (f"Scene(name={self.name!r}, vertices={len(self.vertices)}, triangles={self.triangle_count}, "
@@ -171,6 +201,8 @@ def _numeric(values, dtype, what, name):
     if isinstance(values, (str, bytes)):
         raise SceneError(f"scene {name!r}: {what} must be an array of numbers, got {type(values).__name__}")
     try:
+        if np.iscomplexobj(values):  # a float32 copy would drop the imaginary part silently
+            raise SceneError(f"scene {name!r}: {what} must be real numbers, got complex values")
         if np.dtype(dtype).kind == "i":
             array = np.asarray(values)
             if array.dtype.kind not in "iu" and not (array.dtype.kind == "f" and np.all(array == np.round(array))):
@@ -235,8 +267,7 @@ def normalize_or_up(n):
 #: the default crease angle of mesh files without normals: 0 = flat shading
 DEFAULT_CREASE_ANGLE = 0.0
 
-
-def load_scene(path, *, crease_angle=DEFAULT_CREASE_ANGLE):
+def load_scene(path, *, crease_angle=DEFAULT_CREASE_ANGLE, allow_outside_assets=False):
     """Load a mesh or scene file into a :class:`Scene`.
 
     Normals: a mesh whose file has vertex normals keeps them (renormalised; zero ones become
@@ -257,29 +288,40 @@ def load_scene(path, *, crease_angle=DEFAULT_CREASE_ANGLE):
         Any format trimesh loads (OBJ, PLY, STL, OFF, GLB/glTF, ...).
     crease_angle : float
         In [0, 180], see above.
+    allow_outside_assets : bool
+        Accept textures, material libraries and buffers the file names outside its own folder
+        (absolute paths, ``../``); by default they are refused before anything opens them.  Only
+        for trusted files; :func:`trusted_assets` sets it for every load of the process.
 
     Raises
     ------
     InputFileError
-        The file is missing or trimesh cannot read it.
+        The file is missing, not a regular file, or trimesh cannot read it; a file it names is
+        missing, outside its folder, or an image beyond the texture pixel budget.
     SceneError
         It holds no triangles, non-finite vertices, or only degenerate triangles.
     """
     path = Path(check_path("scene path", path))
-    if not path.is_file():
+    if not os.path.lexists(path):
         raise InputFileError(f"scene file not found: {path}")
+    check_input_file(path, "scene file")  # a folder, a FIFO, /dev/zero: named as what they are
     crease_angle = check_real("crease_angle", crease_angle, 0.0, 180.0)
+    allow_outside = bool(allow_outside_assets) or outside_assets_allowed()
     check_scene_file(path)
+    info = file_texture_info(path, allow_outside)  # every file it names checked before trimesh opens one
     try:
         import trimesh  # lazy: a built-in scene from the scene cache needs no trimesh (docs/architecture.md)
 
-        loaded = trimesh.load(str(path), force="scene", process=False)
+        # trusted: trimesh's resolver too must read outside the folder (by default it refuses)
+        resolver = trimesh.resolvers.FilePathResolver(str(path), allow_anywhere=True) if allow_outside else None
+        # trimesh opens the images (headers only): all within MAX_TEXTURE_PIXELS, below PIL's
+        # DecompressionBombWarning limit (89 million), so PIL stays silent
+        loaded = trimesh.load(str(path), force="scene", process=False, resolver=resolver)
         meshes = _placed_meshes(loaded)
     except Exception as exc:  # trimesh raises many types for unreadable files
         raise InputFileError(f"cannot read scene file {path}: {exc}") from None
     if not meshes:
         raise SceneError(f"scene file {path} contains no triangle mesh")
-    info = file_texture_info(path)
     textured = [mesh_texture(m, path, info) for m in meshes]
     if info.unsupported:
         warnings.warn(f"{path.name}: not honoured (base colour texture x factor only): {', '.join(sorted(info.unsupported))}",

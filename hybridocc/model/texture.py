@@ -5,6 +5,10 @@ file's 8-bit sRGB values with the exact sRGB EOTF in float64, then rounded to fl
 ignored -- with row 0 the image file's top row, and the wrap modes ``wrap_s`` (along u, the
 columns) and ``wrap_t`` (along v, the rows), each one of :data:`WRAP_MODES`.  UVs follow
 trimesh's (OBJ / OpenGL) convention: v = 0 is the image's bottom edge (trimesh flips glTF's v).
+
+A texture holds at most :data:`MAX_TEXTURE_PIXELS` texels (8192 x 8192): a texture file that
+declares more is refused from its header, before it is decoded
+(:mod:`hybridocc.model.texture_files`).
 """
 from dataclasses import dataclass
 
@@ -16,6 +20,9 @@ from ..errors import SceneError
 #: wrap mode names and their kernel codes; the glTF sampler constants map onto them
 WRAP_MODES = {"repeat": 0, "clamp": 1, "mirror": 2}
 GLTF_WRAP = {10497: "repeat", 33071: "clamp", 33648: "mirror"}
+#: the most texels one texture may hold, 2^26 = 8192 x 8192: 805 MB as float32 RGB, about 20 s
+#: to decode from PNG; a file declaring more is refused before it is decoded
+MAX_TEXTURE_PIXELS = 8192 * 8192
 
 
 @dataclass(frozen=True, eq=False)
@@ -27,6 +34,12 @@ class Texture:
     wrap_t: str = "repeat"
 
     def __post_init__(self):
+        shape = np.shape(self.image)
+        if len(shape) == 3 and shape[0] * shape[1] > MAX_TEXTURE_PIXELS:  # before the float32 copy
+            raise SceneError(f"texture image of {shape[1]} x {shape[0]} texels exceeds the limit of "
+                             f"{MAX_TEXTURE_PIXELS} (8192 x 8192)")
+        if np.iscomplexobj(self.image):  # float32 would drop the imaginary part silently
+            raise SceneError("texture image values must be real numbers, got complex")
         img = np.array(self.image, np.float32, order="C", copy=True)  # its own: scenes keep their digest
         if img.ndim != 3 or img.shape[2] != 3 or img.shape[0] < 1 or img.shape[1] < 1:
             raise SceneError(f"texture image must be a non-empty (H, W, 3) array, got shape {np.shape(self.image)}")
