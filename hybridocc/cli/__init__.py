@@ -11,20 +11,24 @@
 
 One module per subcommand, each with ``add_parser(subparsers)`` and ``run(args)``; the shared
 options live in :mod:`._options`, the progress bars in :mod:`._progress`.  Bad input prints
-one line, ``hybridocc: error: ...``, and exits with status 2; nothing is written.
+one line, ``hybridocc: error: ...``, and exits with status 2; nothing is written.  So does an
+OSError that escapes a command (a full disk, a read-only file system): one line, exit 2.
 """
 import argparse
+import errno
 import gc
 import importlib
+import os
 import sys
 import warnings
 
 from .._version import __version__
 from ..errors import HybridoccError, HybridoccWarning
+from ..model.assets import trusted_assets
 
 from ._commands import COMMANDS
 
-__all__ = ["COMMANDS", "build_parser", "console", "main"]
+__all__ = ["COMMANDS", "build_parser", "console", "describe_os_error", "main"]
 
 
 def _command_module(name):
@@ -70,14 +74,33 @@ def main(argv=None):
     return run_args(parse_args(argv))
 
 
+def describe_os_error(exc):
+    """One line for an OSError that escaped a command: what the system said, its errno name and
+    the path(s), e.g. ``No space left on device (ENOSPC): 'out/buffers.exr'``."""
+    what = exc.strerror or str(exc) or type(exc).__name__
+    code = errno.errorcode.get(exc.errno) if isinstance(exc.errno, int) else None
+    names = [repr(os.fsdecode(n)) if isinstance(n, (str, bytes, os.PathLike)) else repr(n)
+             for n in (exc.filename, exc.filename2) if n is not None]
+    line = what + (f" ({code})" if code else "") + (f": {' -> '.join(names)}" if names else "")
+    return " ".join(line.split())  # one line, whatever the system's text holds
+
+
 def run_args(args):
-    """Run parsed ``args``; returns the exit status, 2 with one line on stderr for bad input."""
+    """Run parsed ``args``; returns the exit status, 2 with one line on stderr for bad input.
+
+    An OSError that no layer turned into a HybridoccError (a disk that fills up, ``ulimit -f``,
+    a read-only file system, a permission refused) is reported the same way, in one line with
+    exit 2, rather than as a traceback; any other exception is a bug and propagates."""
     try:
-        with warnings.catch_warnings():
+        # --allow-outside-assets: textures and material libraries outside a mesh's folder, for this command
+        with warnings.catch_warnings(), trusted_assets(getattr(args, "allow_outside_assets", False)):
             warnings.showwarning = _one_line_warning
             return _command_module(args.command).run(args)
     except HybridoccError as exc:
         print(f"hybridocc: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # the last resort: a full disk, a too-large file, a read-only or forbidden place
+        print(f"hybridocc: error: {describe_os_error(exc)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("hybridocc: interrupted", file=sys.stderr)

@@ -23,11 +23,13 @@ Rules (docs/spec.md, "Chosen cameras"):
 """
 import json
 import os
+import struct
 from dataclasses import dataclass
 
 import numpy as np
 
 from .._validate import check_vector
+from ..io import check_input_file
 from ..errors import InputFileError, ParameterError, SceneError
 from .camera import Camera, look_at
 
@@ -111,7 +113,7 @@ def parse_camera(text):
         raise ParameterError(f"camera must be 'gltf', a JSON file or eye:target[:fov], got {text!r}")
     if text == "gltf":
         return CameraSpec(gltf=True)
-    if os.path.isfile(text) or text.endswith(".json"):
+    if os.path.exists(text) or text.endswith(".json"):  # a path, whatever it names (a FIFO is refused)
         return _camera_file(text)
     fields = text.split(":")
     if len(fields) not in (2, 3):
@@ -121,6 +123,9 @@ def parse_camera(text):
 
 
 def _camera_file(path):
+    if not os.path.exists(path):
+        raise InputFileError(f"camera file not found: {path!r}")
+    check_input_file(path, "camera file")  # a FIFO would block open() forever, a device read forever
     try:
         with open(path, encoding="utf-8") as f:
             entry = json.load(f)
@@ -154,9 +159,55 @@ def gltf_camera_spec(path):
     except Exception as exc:  # noqa: BLE001 - trimesh raises many types for a bad file
         raise SceneError(f"cannot read {path!r}: {exc}") from None
     if not scene.has_camera:
+        kinds = _gltf_node_camera_types(path)  # what trimesh passed over, if anything
+        if "orthographic" in kinds:
+            raise ParameterError(f"{path!r}: its camera node holds an orthographic camera; orthographic cameras are "
+                                 "not supported (--camera gltf reads a perspective camera): give the view as "
+                                 "--camera text or a JSON file")
+        if kinds:
+            raise ParameterError(f"{path!r}: its camera node's camera is not a perspective camera with 'yfov', "
+                                 "'znear' and 'aspectRatio' (what --camera gltf reads)")
         raise ParameterError(f"{path!r} has no camera node (--camera gltf)")
     transform = np.asarray(scene.camera_transform, np.float64)
     eye = transform[:3, 3]
     forward, up = -transform[:3, 2], transform[:3, 1]
     return CameraSpec(tuple(float(x) for x in eye), tuple(float(x) for x in eye + forward),
                       tuple(float(x) for x in up), float(scene.camera.fov[1]))
+
+
+def _gltf_json(path):
+    """The JSON object of a .gltf file or of a GLB's first (JSON) chunk; None when it cannot be
+    read (the mesh loader has already read the file and said what it found)."""
+    try:
+        with open(os.fspath(path), "rb") as f:
+            data = f.read()
+        if data[:4] == b"glTF":  # GLB: 12-byte header, then chunk 0 = (length, b"JSON", bytes)
+            length, kind = struct.unpack_from("<II", data, 12)
+            if kind != 0x4E4F534A:
+                return None
+            data = data[20:20 + length]
+        tree = json.loads(data)
+    except (OSError, ValueError, struct.error):
+        return None
+    return tree if isinstance(tree, dict) else None
+
+
+def _gltf_node_camera_types(path):
+    """The ``type`` of each camera a node of the glTF file refers to (e.g. ``{"orthographic"}``);
+    empty when no node refers to a camera.  trimesh reads perspective cameras only and passes
+    over the others without a word, so this says why it found none."""
+    tree = _gltf_json(path)
+    if tree is None:
+        return set()
+    nodes, cameras = tree.get("nodes"), tree.get("cameras")
+    if not isinstance(nodes, list) or not isinstance(cameras, list):
+        return set()
+    kinds = set()
+    for node in nodes:
+        index = node.get("camera") if isinstance(node, dict) else None
+        if isinstance(index, int) and not isinstance(index, bool) and 0 <= index < len(cameras):
+            camera = cameras[index]
+            kinds.add(str(camera.get("type")) if isinstance(camera, dict) else "invalid")
+        elif index is not None:
+            kinds.add("invalid")
+    return kinds

@@ -29,7 +29,12 @@ Conventions (docs/probe_and_lights.md):
   lat-long map this subtracts ``2 pi rotation / 360`` from every texel's phi; it is applied
   there as a shift of ``rotation W / 360`` columns, ``phi = 2 pi (((col + 0.5 - shift) mod W) / W)``,
   so a rotation by k whole columns gives bit for bit the directions of the image rolled by
-  -k columns (``np.roll(radiance, -k, axis=1)``).  Solid angles do not change;
+  -k columns (``np.roll(radiance, -k, axis=1)``).  Solid angles do not change.  Any finite
+  rotation is accepted; one of 360 degrees or more in magnitude is first reduced to
+  ``math.fmod(rotation, 360)`` (:func:`reduced_degrees`: exact, so it is the same angle), and
+  ``probe.rotation`` keeps the value given.  Unreduced, ``rotation W / 360`` overflows (to inf,
+  then NaN columns) for rotations near 1e305, and a NaN direction reaches the sampling kernel as
+  a light index out of range;
 * the probe's integral over the sphere is defined as ``sum(radiance * solid_angle)`` over texels
   (:func:`hybridocc.stages.sampling.probe_integral`): this quadrature, nothing else, is what the lights must conserve.
 
@@ -38,6 +43,7 @@ Transcendentals (sin, cos, and arctan2 in :func:`lookup`) go through the C libra
 the default probe is built and when directions are looked up; every later step only adds and
 multiplies, and sums run in a fixed order (:func:`hybridocc.stages.sampling.probe_integral`).
 """
+import math
 import operator
 import os
 from dataclasses import dataclass
@@ -48,7 +54,7 @@ import numpy as np
 from .. import _setup_math as smath
 from .._validate import check_int, check_path, check_real
 from ..errors import InputFileError, ParameterError, ProbeError
-from ..io import buffer_digest, read_exr_channels, write_exr_channels
+from ..io import buffer_digest, check_input_file, read_exr_channels, write_exr_channels
 from ..io.hdr import read_hdr_rgb, sniff_image_kind
 
 LAYOUTS = ("latlong", "angular")
@@ -162,8 +168,12 @@ class Probe:
         turned = object.__new__(Probe)
         object.__setattr__(turned, "radiance", self.radiance)
         object.__setattr__(turned, "layout", self.layout)
-        object.__setattr__(turned, "rotation", check_real("probe rotation", self.rotation + check_real("probe rotation",
-                                                                                                       degrees)))
+        degrees = check_real("probe rotation", degrees)
+        total = self.rotation + degrees
+        if not math.isfinite(total):  # two finite turns whose sum overflows float64
+            raise ParameterError(f"probe rotation {self.rotation!r} turned by a further {degrees!r} degrees "
+                                 "overflows float64: the total must be a finite number")
+        object.__setattr__(turned, "rotation", total)
         if "_radiance_digest" in self.__dict__:
             object.__setattr__(turned, "_radiance_digest", self.__dict__["_radiance_digest"])
         return turned
@@ -181,18 +191,34 @@ def check_probe(probe):
 # ---------------------------------------------------------------------------------------------
 # directions and solid angles
 
+def reduced_degrees(degrees):
+    """``degrees`` (finite) as the same angle within (-360, 360), the one every directional
+    computation uses: unchanged when ``|degrees| < 360`` (so those rotations keep their bits),
+    else ``math.fmod(degrees, 360.0)``, which is exact for every float (the remainder is
+    representable and fmod computes it without rounding), so no turn is lost or gained.
+
+    Unreduced, ``rotation W / 360`` overflows to inf (then NaN) for a rotation of about 1e305
+    and above, and a large angle's few significant bits are all a radian conversion keeps."""
+    degrees = float(degrees)
+    return degrees if abs(degrees) < 360.0 else math.fmod(degrees, 360.0)
+
+
 def latlong_column_phi(width, rotation=0.0):
     """phi (float64, (W,)) of the lat-long column centres, ``2 pi ((col + 0.5) / W)``; turned by
-    ``rotation`` degrees about +Y: ``2 pi (((col + 0.5 - shift) mod W) / W)``, shift = rotation W / 360."""
+    ``rotation`` degrees about +Y: ``2 pi (((col + 0.5 - shift) mod W) / W)``, shift = rotation W / 360
+    (rotation reduced first: :func:`reduced_degrees`)."""
     centres = np.arange(width, dtype=np.float64) + 0.5
+    rotation = reduced_degrees(rotation)
     if rotation:
         centres = np.mod(centres - rotation * width / 360.0, float(width))
     return 2.0 * np.pi * (centres / width)
 
 
 def rotate_y(directions, degrees):
-    """``R_y(degrees) d`` for (..., 3) float64 vectors (module docstring: Mitsuba's sense)."""
+    """``R_y(degrees) d`` for (..., 3) float64 vectors (module docstring: Mitsuba's sense);
+    ``degrees`` reduced first (:func:`reduced_degrees`)."""
     d = np.asarray(directions, np.float64)
+    degrees = reduced_degrees(degrees)
     if not degrees:
         return d
     a = smath.radians(degrees)
@@ -370,7 +396,7 @@ def lookup(probe, directions):
         u = smath.arctan2(x, -z) / (2.0 * np.pi)  # libm, as every transcendental of an output
         u = np.where(u < 0.0, u + 1.0, u)
         if probe.rotation:
-            u = np.mod(u + probe.rotation / 360.0, 1.0)
+            u = np.mod(u + reduced_degrees(probe.rotation) / 360.0, 1.0)
         v = smath.arctan2(np.sqrt(x * x + z * z), y) / np.pi
         col = np.floor(u * width)
         row = np.floor(v * height)
@@ -554,8 +580,9 @@ def load_probe(path, *, layout="auto", rotation=0.0):
     if layout not in ("auto",) + LAYOUTS:
         raise ParameterError(f"layout must be 'auto', 'latlong' or 'angular', got {layout!r}")
     path = check_path("probe path", path)
-    if not os.path.isfile(path):
+    if not os.path.lexists(path):
         raise InputFileError(f"probe file not found: {path!r}")
+    check_input_file(path, "probe file")  # a folder, a FIFO or a device: the right words, and no hang
     kind = sniff_image_kind(path)
     if kind is None:
         raise InputFileError(f"probe {path!r} is not an OpenEXR, Radiance RGBE (.hdr, .pic) or PFM file "

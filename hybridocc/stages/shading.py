@@ -27,10 +27,14 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .._jit import hash64, worker_count
-from .._validate import check_int, check_seed, float_array
+from .._validate import check_int, check_real, check_seed, float_array
 from ..colour import luminance
 from ..errors import ParameterError
+from ..model.camera import Camera
+from ..model.lights import Lights
+from ..model.scene import Scene
 from . import _shading_kernels as K
+from .raster import GBuffer
 from .shadow import default_batch_size, fit_light_frames, iter_shadow_batches
 
 NOISE_SHIFT_STREAM = 0x53484946  # "SHIF": the hash counter that picks per-light tile offsets
@@ -92,6 +96,24 @@ class GlobalPass:
     timings: dict = field(default_factory=dict)
 
 
+def _check_inputs(scene, gbuffer, camera, lights):
+    """The types of shade_global's inputs, and the G-buffer layers the kernel indexes by pixel
+    (depth, triangle_id, normal: their shapes are the camera's; albedo is checked where it is
+    read): a layer smaller than the image would be read out of bounds."""
+    for name, value, kind in (("scene", scene, Scene), ("camera", camera, Camera), ("lights", lights, Lights),
+                              ("gbuffer", gbuffer, GBuffer)):
+        if not isinstance(value, kind):
+            raise ParameterError(f"{name} must be a hybridocc {kind.__name__}, got {type(value).__name__}")
+    h, w = camera.shape
+    for name, want in (("depth", (h, w)), ("triangle_id", (h, w)), ("normal", (h, w, 3))):
+        got = np.shape(getattr(gbuffer, name))
+        if got != want:
+            raise ParameterError(f"G-buffer {name} {got} does not match the camera's {want}")
+    depth = np.asarray(gbuffer.depth)
+    if depth.size and not (depth.min() >= 0.0 and depth.max() <= 1.0):  # NaN fails both
+        raise ParameterError("G-buffer depth must be NDC depth in [0, 1] (finite)")
+
+
 def shade_global(scene, gbuffer, camera, lights, *, shadow_resolution=512, shadow_bias=1.0, noise_radius=1.5,
                  noise_size=16, seed=0, batch_size=None, fill_rule="top-left", progress=None):
     """Run the global pass (see the module docstring).
@@ -114,9 +136,9 @@ def shade_global(scene, gbuffer, camera, lights, *, shadow_resolution=512, shado
     -------
     GlobalPass
     """
-    for name, value in (("shadow_bias", shadow_bias), ("noise_radius", noise_radius)):
-        if not (np.isfinite(value) and value >= 0):
-            raise ParameterError(f"{name} must be a finite number >= 0, got {value}")
+    shadow_bias = check_real("shadow_bias", shadow_bias, 0.0)
+    noise_radius = check_real("noise_radius", noise_radius, 0.0)
+    _check_inputs(scene, gbuffer, camera, lights)
     directions = np.ascontiguousarray(lights.directions, np.float64)
     irradiance = np.ascontiguousarray(lights.irradiance, np.float64)
     n = len(directions)

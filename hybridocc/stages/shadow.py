@@ -31,6 +31,8 @@ import numpy as np
 
 from .._validate import check_int
 from ..errors import ParameterError
+from ..model.lights import check_directions
+from ..model.scene import Scene
 from . import _shadow_kernels as K
 from .raster import fill_rule_code
 
@@ -86,8 +88,8 @@ def fit_light_frames(directions, bounds, resolution, *, margin=FIT_MARGIN):
     ShadowFrames
     """
     resolution = check_resolution(resolution)
-    bounds = np.asarray(bounds, np.float64)
-    basis = light_basis(directions)
+    bounds = _check_bounds(bounds)
+    basis = light_basis(check_directions(directions))
     corners = np.array([[bounds[i, 0], bounds[j, 1], bounds[k, 2]] for i in (0, 1) for j in (0, 1) for k in (0, 1)])
     local = _project(basis, corners)  # (N, 8, 3)
     lo, hi = local.min(axis=1), local.max(axis=1)
@@ -106,6 +108,30 @@ def fit_light_frames(directions, bounds, resolution, *, margin=FIT_MARGIN):
     m[:, 2, :3] = basis[:, 2] / depth_range[:, None]
     m[:, 2, 3] = -t0 / depth_range
     return ShadowFrames(np.ascontiguousarray(m), size / resolution, depth_range, resolution)
+
+
+def _check_bounds(bounds):
+    """A finite (2, 3) float64 box with min <= max, else ParameterError."""
+    try:
+        box = np.asarray(bounds, np.float64)
+    except (TypeError, ValueError):
+        box = None
+    if box is None or box.shape != (2, 3) or not np.isfinite(box).all() or (box[0] > box[1]).any():
+        raise ParameterError(f"bounds must be a finite (2, 3) box with min <= max, got {np.shape(bounds)}")
+    return box
+
+
+def _check_frames(frames):
+    """``frames`` if it is a ShadowFrames whose arrays match (N, 3, 4) / (N,) float64 and whose
+    resolution is valid: the kernels index the maps by its resolution and the matrices by row."""
+    if not isinstance(frames, ShadowFrames):
+        raise ParameterError(f"frames must be a ShadowFrames (fit_light_frames), got {type(frames).__name__}")
+    check_resolution(frames.resolution)
+    n = len(frames.matrices)
+    shapes = (np.shape(frames.matrices), np.shape(frames.texel_size), np.shape(frames.depth_range))
+    if shapes != ((n, 3, 4), (n,), (n,)) or np.asarray(frames.matrices).dtype != np.float64:
+        raise ParameterError(f"ShadowFrames arrays must be (N, 3, 4) float64, (N,) and (N,), got {shapes}")
+    return frames
 
 
 def light_view_projection(frames, directions):
@@ -156,10 +182,17 @@ def default_batch_size(resolution, n_lights, *, budget_bytes=DEFAULT_BATCH_BYTES
 
 def render_shadow_maps(scene, frames, indices=None, *, fill_rule="top-left"):
     """Rasterize the shadow maps of the lights ``indices`` (default: all); (B, R, R) float32."""
+    _check_frames(frames)
+    _check_scene(scene)
     indices = np.arange(len(frames)) if indices is None else np.asarray(indices, np.int64)
     if indices.size and (indices.min() < 0 or indices.max() >= len(frames)):
         raise ParameterError(f"shadow-map indices must lie in [0, {len(frames) - 1}]")
     return _draw(_frame_geometry(scene), frames, indices, fill_rule_code(fill_rule))
+
+
+def _check_scene(scene):
+    if not isinstance(scene, Scene):
+        raise ParameterError(f"scene must be a hybridocc Scene, got {type(scene).__name__}")
 
 
 def _frame_geometry(scene):
@@ -192,8 +225,14 @@ def iter_shadow_batches(scene, frames, batch_size, *, fill_rule="top-left", reus
 
     ``reuse=True`` draws every batch into one buffer (no allocation and page faults per
     batch): each ``maps`` is then valid only until the next batch is requested."""
-    if int(batch_size) != batch_size or batch_size < 1:
-        raise ParameterError(f"shadow batch size must be a positive integer, got {batch_size}")
+    _check_frames(frames)
+    _check_scene(scene)
+    try:
+        whole = not isinstance(batch_size, (bool, np.bool_)) and int(batch_size) == batch_size and batch_size >= 1
+    except (TypeError, ValueError, OverflowError):  # a string, NaN, inf
+        whole = False
+    if not whole:
+        raise ParameterError(f"shadow batch size must be a positive integer, got {batch_size!r}")
     fill_code = fill_rule_code(fill_rule)
     geometry = _frame_geometry(scene)  # shared by every batch
     r = frames.resolution

@@ -6,7 +6,7 @@ from .._validate import check_int, check_optional_real, check_seed
 from ..colour import luminance
 from ..errors import ParameterError
 from ..stages.sampling import fibonacci_directions, texel_owners
-from ..model.probe import Probe, latlong_column_phi, texel_solid_angles
+from ..model.probe import Probe, latlong_column_phi, reduced_degrees, texel_solid_angles
 from . import _kernels as _k
 from .lights_level import DEFAULT_RAY_BATCH, check_ray_batch, finish_images
 from .raycast import RayCaster, below_surface, surface_points
@@ -61,7 +61,7 @@ def _probe_table(probe):
     u, v = 2.0 * centres - 1.0, 1.0 - 2.0 * centres
     r = np.sqrt(v[:, None] * v[:, None] + u[None, :] * u[None, :]).ravel()
     rc = np.minimum(r, 1.0)
-    turn = smath.radians(probe.rotation)
+    turn = smath.radians(reduced_degrees(probe.rotation))  # the same angle, within (-360, 360)
     return _k.ProbeTable(cdf, order.astype(np.int64), colour, float(cdf[-1]), 1, w, h, empty, empty,
                        smath.sin(np.pi * rc), smath.cos(np.pi * rc), rc, _series_terms(np.pi * np.sqrt(2.0) / w),
                        guide, float(smath.cos(turn)), float(smath.sin(turn)))

@@ -1,5 +1,6 @@
 """Tests of hybridocc.probe: conventions, quadrature, built-in probes, validation, EXR files."""
 import hashlib
+import math
 import os
 
 import numpy as np
@@ -414,3 +415,40 @@ def test_radiance_digest_is_the_sha256_of_the_little_endian_texels_and_kept():
     assert probe.radiance_digest() == want and probe.radiance_digest() is probe.radiance_digest()
     assert probe.rotated(30.0).radiance_digest() == want  # the same texels, turned
     assert Probe(radiance * 2).radiance_digest() != want
+
+
+# ---------------------------------------------------------------------------------------------
+# rotations of any size (issue 29: 1e307 degrees made NaN directions, then a crash in sampling)
+
+HUGE_ROTATIONS = [1e307, -1e307, 1e300, 2.5e305, 7.2e5 + 33.25, -1e20, 360.0, -720.0, 1e16 + 2.0]
+
+
+@pytest.mark.parametrize("rotation", HUGE_ROTATIONS)
+@pytest.mark.parametrize("layout,shape", [("latlong", (8, 16)), ("angular", (9, 9))])
+def test_a_huge_rotation_is_the_same_angle_reduced_mod_360(rotation, layout, shape):
+    """|rotation| >= 360 turns the probe exactly as math.fmod(rotation, 360) does (fmod is exact),
+    with finite directions; probe.rotation keeps the value given."""
+    rad = np.random.default_rng(3).random(shape + (3,)).astype(np.float32)
+    reduced = math.fmod(rotation, 360.0)
+    turned, same = Probe(rad, layout, rotation=rotation), Probe(rad, layout, rotation=reduced)
+    directions = texel_directions(turned)
+    assert np.isfinite(directions).all()
+    assert np.array_equal(directions, texel_directions(same))
+    rays = np.random.default_rng(4).normal(size=(64, 3))
+    assert np.array_equal(lookup(turned, rays), lookup(same, rays))
+    assert turned.rotation == rotation and P.reduced_degrees(rotation) == reduced
+
+
+@pytest.mark.parametrize("rotation", [0.0, -0.0, 1e-300, 0.5, 33.0, -63.0, 359.9999999999999, -359.99, 180.0])
+def test_a_rotation_within_360_is_used_as_given(rotation):
+    """The bits of every rotation that was already in range are today's: reduced_degrees is the
+    identity there (the golden and rotation tests hold the rendered bits)."""
+    reduced = P.reduced_degrees(rotation)
+    assert reduced == rotation and math.copysign(1.0, reduced) == math.copysign(1.0, rotation)
+
+
+def test_turning_a_probe_past_float64_is_one_clear_line():
+    probe = uniform_probe(1.0, 8).rotated(1e308)
+    with pytest.raises(ParameterError, match="overflows float64") as info:
+        probe.rotated(1e308)
+    assert "\n" not in str(info.value)
