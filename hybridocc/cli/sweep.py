@@ -4,8 +4,9 @@
   [--numba-threads N] [--quiet]`` renders every entry of SPEC that STORE lacks or holds damaged;
   exit 0 when every entry is in the store, 1 when some failed (after one retry; the summary
   names them).
-* ``hybridocc sweep --verify STORE [--sample K]`` renders K entries (default all) again and
-  compares their bits; exit 0 when all match, 1 otherwise.
+* ``hybridocc sweep --verify STORE [--sample K]`` reads and hashes the stored files of K
+  entries (default all), renders them again and compares both with the digests entry.json
+  records; it also checks the index against the entries; exit 0 when all match, 1 otherwise.
 
 Bad input (a bad spec, an unreachable scheduler, a store the workers cannot see) raises a
 HybridoccError, which ``hybridocc``'s ``main`` prints as one line with exit status 2.
@@ -30,7 +31,8 @@ def add_parser(subparsers):
     parser.add_argument("--out", default=None, metavar="STORE",
                         help="the store directory, created if missing (with --scheduler: a path every worker sees)")
     parser.add_argument("--verify", default=None, metavar="STORE",
-                        help="instead of a sweep: render entries of STORE again and compare their bits")
+                        help="instead of a sweep: hash the stored files of entries of STORE, render them again "
+                             "and compare both with the digests entry.json records; check the index")
     parser.add_argument("--sample", type=int, default=None, metavar="K",
                         help="with --verify: K entries spread over the store (default: all)")
     parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
@@ -43,6 +45,9 @@ def add_parser(subparsers):
     parser.add_argument("--numba-threads", type=int, default=None, metavar="N",
                         help="Numba threads per entry (default: 1 on the local cluster, the workers' own on "
                              "--scheduler)")
+    parser.add_argument("--max-entries", type=int, default=sweep.MAX_ENTRIES, metavar="N",
+                        help=f"the most points SPEC may ask for (default {sweep.MAX_ENTRIES:,}; a larger spec is "
+                             "refused before it is expanded)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
     return parser
 
@@ -61,7 +66,7 @@ def run(args):
         raise ParameterError("hybridocc sweep needs SPEC and --out STORE (or --verify STORE)")
     if args.sample is not None:
         raise ParameterError("--sample applies to --verify only")
-    summary = sweep.run_sweep(args.spec, args.out, **common)
+    summary = sweep.run_sweep(args.spec, args.out, max_entries=args.max_entries, **common)
     if not args.quiet or not summary.ok:
         print(summary.format(), file=sys.stderr)
     return 0 if summary.ok else 1

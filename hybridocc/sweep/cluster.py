@@ -1,18 +1,42 @@
 """The Dask cluster of a sweep: an existing scheduler, a given Client, or a LocalCluster sized to
-the machine; the shared-store check on every worker; the progress bar over entries.
+the machine; the shared-store and memory checks on every worker; the progress bar over entries.
+
+A task runs on a worker inside :func:`run_reporting`, which returns a failure as a value: Dask
+never sees an exception, so its workers log no "Compute Failed" traceback, and the summary
+holds one line per failing entry.
 """
 import logging
 import os
 import sys
 
-from .._validate import check_optional_int
-from ..errors import DistDependencyError, ParameterError
+from .._validate import check_optional_int, check_text
+from ..errors import DistDependencyError, HybridoccError, ParameterError
+from ..inputs import available_memory
 from .entry import store_visible
 
 
 #: the local cluster's default: worker processes with one Numba thread each (True) or one
 #: process with worker threads (False); chosen by the benchmark in docs/sweep.md
 DEFAULT_PROCESSES = True
+
+
+#: how long a connection to ``--scheduler`` may take before the sweep gives up (a Dask duration)
+CONNECT_TIMEOUT = "20s"
+
+
+def one_line(error):
+    """``"TypeName: message"`` of an exception, on one line (what a summary shows)."""
+    return " ".join(f"{type(error).__name__}: {error}".split())
+
+
+def run_reporting(function, *args):
+    """Run on a worker: ``(True, function(*args))``, or ``(False, one line, retry)`` when it
+    raises -- ``retry`` False for a HybridoccError (a refusal of the entry, the same on every
+    try), True for anything else (a full disk, a lost file system: perhaps passing)."""
+    try:
+        return True, function(*args), False
+    except Exception as exc:  # noqa: BLE001 - every failure of an entry is reported, none stops the sweep
+        return False, one_line(exc), not isinstance(exc, HybridoccError)
 
 
 def import_distributed():
@@ -44,10 +68,11 @@ class Cluster:
             self.description = f"client {self.client}"
             return self
         if self.scheduler is not None:
+            address = check_text("scheduler", self.scheduler)
             try:
-                self.client = distributed.Client(self.scheduler, timeout="20s")
-            except (OSError, TimeoutError, ValueError) as exc:
-                raise ParameterError(f"cannot connect to the Dask scheduler at {self.scheduler} ({exc})") from None
+                self.client = distributed.Client(address, timeout=CONNECT_TIMEOUT)
+            except Exception as exc:  # noqa: BLE001 - OSError, TimeoutError, ValueError, or a protocol's own
+                raise ParameterError(f"cannot reach the scheduler {address}: {' '.join(str(exc).split())}") from None
             self._own.append(self.client)
             self.description = f"scheduler {self.scheduler}"
             return self
@@ -76,6 +101,14 @@ class Cluster:
                 pass
         return False
 
+    def worker_memory(self):
+        """The most memory available to one worker, in bytes (each worker's MemAvailable:
+        :func:`hybridocc.inputs.available_memory`); ParameterError when there is no worker."""
+        seen = self.client.run(available_memory)
+        if not seen:
+            raise ParameterError("the Dask cluster has no workers")
+        return max(seen.values())
+
     def check_store(self, store):
         """Every worker sees the store (the same store.json id): else ParameterError."""
         seen = self.client.run(store_visible, os.fspath(store.root), store.id)
@@ -90,13 +123,14 @@ class Cluster:
         """Run ``function(entry, *args)`` for each entry; retry a failure ``retries`` times.
 
         ``on_done(entry, value, attempts)`` is called for each success; returns the failures as
-        ``(entry, one-line error, attempts)``.
+        ``(entry, one-line error, attempts)``.  A HybridoccError (the entry refused, e.g. too
+        large for the worker's memory) is not retried: it would be refused again.
         """
         from distributed import as_completed
 
         def submit(entry, attempt):
             name = f"hybridocc-{function.__name__}-{entry['key'][:16]}-{attempt}-{os.urandom(4).hex()}"
-            return self.client.submit(function, entry, *args, key=name, pure=False)
+            return self.client.submit(run_reporting, function, entry, *args, key=name, pure=False)
 
         pending = {}
         for entry in entries:
@@ -106,22 +140,26 @@ class Cluster:
         for future in queue:
             entry, attempt = pending.pop(future)
             if future.status == "finished":
-                on_done(entry, future.result(), attempt)
-                continue
-            try:
-                error = future.exception()
-            except Exception as exc:  # noqa: BLE001 - a cancelled future
-                error = exc
-            if attempt <= retries:
+                ok, value, retry = future.result()
+                if ok:
+                    on_done(entry, value, attempt)
+                    continue
+                error = value
+            else:  # the worker died or the future was lost: Dask's own error
+                try:
+                    error, retry = one_line(future.exception()), True
+                except Exception as exc:  # noqa: BLE001 - a cancelled future
+                    error, retry = one_line(exc), True
+            if retry and attempt <= retries:
                 try:
                     again = submit(entry, attempt + 1)
                 except Exception as exc:  # noqa: BLE001 - e.g. the cluster is gone: report, go on
-                    error = exc
+                    error = one_line(exc)
                 else:
                     pending[again] = (entry, attempt + 1)
                     queue.add(again)
                     continue
-            failures.append((entry, " ".join(f"{type(error).__name__}: {error}".split()), attempt))
+            failures.append((entry, error, attempt))
         return failures
 
 

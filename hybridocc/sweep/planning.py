@@ -13,12 +13,14 @@ from ..animation.render import get_animation
 from ..errors import HybridoccError, ParameterError
 from ..formats.export import parse_shadow_maps
 from ..formats.store import PARAMETER_ALIASES, entry_key
+from ..io import check_input_file
 from ..io.digest import json_default
 from ..inputs import resolve_probe
 from ..model.camera import frame_bounds
 from ..model.probe import uniform_probe
-from ..pipeline import OUTPUT_FORMAT_VERSION, RenderSettings
+from ..pipeline import OUTPUT_FORMAT_VERSION, RenderSettings, estimate_memory
 from ..scenes import BUILTIN_SCENES, get_scene
+from ..stages.supersample import supersample_camera
 from ..truth.render import TruthSettings
 from .spec import METHODS, render_fields, truth_fields
 
@@ -35,12 +37,28 @@ _PERFORMANCE_ONLY = ("shadow_batch_size", "ray_batch")
 _TRUTH_UNUSED = {"probe": ("lights",), "lights": ("samples", "repeats", "tolerance", "max_samples", "seed")}
 
 
+#: the probe files a sweep reads (those of hybridocc render --probe)
+PROBE_FORMATS = ".exr, .hdr/.pic, .pfm"
+
+
+#: peak bytes per pixel of a truth, an upper estimate: measured 290 B at 1024 x 768, 187 B at
+#: 2048 x 1536 (level probe; 134 B at level lights) over a warm process, fixed costs included
+TRUTH_BYTES_PER_PIXEL = 300
+
+
+#: bytes per ray of a truth's ray batch (origins, directions, hits, weights), an upper estimate
+TRUTH_BYTES_PER_RAY = 64
+
+
 @dataclass(frozen=True)
 class Plan:
-    """``tasks`` (one per unique key, in spec order) and ``keys`` (the key of each spec point)."""
+    """``tasks`` (one per unique key, in spec order), ``keys`` (the key of each spec point) and
+    ``needs`` (per task, ``(memory, disk)``: the bytes it needs at its peak and writes beyond a
+    render's files, by :func:`entry_needs`)."""
 
     tasks: tuple
     keys: tuple
+    needs: tuple = ()
 
 
 class _Resolver:
@@ -56,7 +74,9 @@ class _Resolver:
         if text in BUILTIN_SCENES or text in BUILTIN_ANIMATIONS:
             return text
         path = Path(self.base_dir, text)
-        if not path.is_file():
+        if path.exists():  # a folder, a FIFO or a device: say what it is (a FIFO would hang the loader)
+            check_input_file(path, "scene file")
+        else:
             raise ParameterError(f"scene {text!r} is neither a built-in scene ({', '.join(BUILTIN_SCENES)}), a built-in "
                                  f"animation ({', '.join(BUILTIN_ANIMATIONS)}) nor a mesh file")
         return os.fspath(path.absolute())
@@ -75,8 +95,11 @@ class _Resolver:
         if text == "default" or text == "uniform" or text.startswith("uniform:"):
             return text
         path = Path(self.base_dir, text)
-        if not path.is_file():
-            raise ParameterError(f"probe {text!r} is neither 'default', 'uniform[:RADIANCE]' nor an EXR file")
+        if path.exists():  # a folder, a FIFO or a device: say what it is
+            check_input_file(path, "probe file")
+        else:
+            raise ParameterError(f"probe {text!r} is neither 'default', 'uniform[:RADIANCE]' nor a probe file "
+                                 f"({PROBE_FORMATS}) in {self.base_dir}")
         return os.fspath(path.absolute())
 
     def probe(self, source, layout):
@@ -132,13 +155,31 @@ def describe_point(point):
     return ", ".join(f"{k}={point[k]}" for k in shown)
 
 
+def entry_needs(method, settings, scene, camera, shadow_maps=None):
+    """``(memory, disk)``: the bytes an entry needs at its peak and the bytes of shadow maps an
+    export writes, by the rules the entry points refuse with -- :func:`hybridocc.render`'s
+    :func:`~hybridocc.pipeline.estimate_memory` of its sample grid, for an export the larger of
+    that and the maps held while written
+    (:func:`hybridocc.formats.export.check_export_size`), for a truth
+    :data:`TRUTH_BYTES_PER_PIXEL` per pixel plus its ray batch."""
+    if method == "truth":
+        memory = (camera.width * camera.height * TRUTH_BYTES_PER_PIXEL + settings.ray_batch * TRUTH_BYTES_PER_RAY
+                  + 64 * 2**20)
+        return memory, 0
+    memory = estimate_memory(settings, scene, supersample_camera(camera, settings.supersample))
+    if method != "export":
+        return memory, 0
+    maps = (3 if shadow_maps is None else len(shadow_maps)) * settings.shadow_resolution**2 * 4
+    return max(memory, 2 * maps), 2 * maps  # held with one copy while written; written as .npy and .bin
+
+
 def plan(spec):
     """The entries of ``spec``: validates every point (settings, scenes, probes, frames) and
     computes its key.  Points with the same key (e.g. truths that differ only in a setting the
     truth does not read) become one entry.  Raises a HybridoccError naming the first bad point."""
 
     resolver = _Resolver(spec.base_dir)
-    tasks, keys, seen = [], [], set()
+    tasks, keys, needs, seen = [], [], [], set()
     for number, point in enumerate(spec.points, 1):
         where = f"entry {number} ({describe_point(point)})"
         try:
@@ -209,7 +250,8 @@ def plan(spec):
         task = {"method": method, "scene": scene_source, "frame": frame, "probe": probe_source,
                 "probe_layout": layout, "settings": asdict(settings), "shadow_maps": shadow_maps}
         tasks.append(_json_round_trip({"key": key, "inputs": inputs, "parameters": parameters, "task": task}))
-    return Plan(tuple(tasks), tuple(keys))
+        needs.append(entry_needs(method, settings, scene, camera, shadow_maps))
+    return Plan(tuple(tasks), tuple(keys), tuple(needs))
 
 
 def _json_round_trip(obj):
