@@ -5,10 +5,10 @@ import time
 from ..animation import BUILTIN_ANIMATIONS, DEFAULT_FPS, get_animation, iter_render_animation
 from ..animation.model import check_fps
 from ..formats.animation import ANIMATION_MANIFEST_NAME, PREVIEW_NAME, PREVIEWS, check_out_dir, write_animation
-from ..io import check_output_dir
+from ..formats.manifest import check_run_folder
 from ._commands import COMMANDS
-from ._options import (add_picture_options, add_settings_options, camera_from_args, default_out, exposure_from_args,
-                       settings_from_args)
+from ._options import (add_asset_option, add_picture_options, add_settings_options, camera_from_args, default_out,
+                       exposure_from_args, settings_from_args)
 from ._progress import compile_note, progress_bar
 
 
@@ -32,6 +32,7 @@ def add_parser(subparsers):
                         help="animated preview of the tone-mapped frames (default: %(default)s)")
     add_settings_options(parser, default_out=default_out("animate"))
     add_picture_options(parser)
+    add_asset_option(parser)  # mesh-sequence files
     return parser
 
 
@@ -43,7 +44,7 @@ def run(args):
     """
     settings, camera, exposure = settings_from_args(args), camera_from_args(args), exposure_from_args(args)
     fps = check_fps(args.fps)
-    out_dir = check_output_dir(check_out_dir(args.out))
+    out_dir = check_run_folder(check_out_dir(args.out))
     animation = get_animation(args.scene, fps=fps)
     frames = animation.frame_indices(args.frames)
     compile_note(args.quiet)

@@ -1,6 +1,7 @@
 """``hybridocc compare REF CANDIDATE``: the figures of every layer; exit 0 pass, 1 fail, 2 bad input."""
 from ..errors import ParameterError
 from ..io import write_json, write_png
+from ..io.atomic import check_output_file
 from ..formats.layers import load_layers
 from ..oracle.compare import compare
 from ._commands import COMMANDS
@@ -46,8 +47,10 @@ def add_parser(subparsers):
     parser.add_argument("--nonfinite", choices=("error", "fail"), default="error",
                         help="NaN or Inf in the candidate: bad input (exit 2) or failing pixels (default: %(default)s)")
     parser.add_argument("--diff", default=None, metavar="FILE.png",
-                        help="write the diff heat map (with several layers: FILE.<layer>.png)")
-    parser.add_argument("--json", default=None, metavar="FILE", help="write the figures as JSON")
+                        help="write the diff heat map (with several layers: FILE.<layer>.png); an existing FILE "
+                             "must be a regular file (not a link, FIFO or device), which is replaced")
+    parser.add_argument("--json", default=None, metavar="FILE",
+                        help="write the figures as JSON (an existing FILE must be a regular file, as for --diff)")
     return parser
 
 
@@ -57,6 +60,8 @@ def run(args):
     Bad input raises :class:`~hybridocc.errors.HybridoccError`, which ``hybridocc``'s ``main``
     prints and turns into status 2.
     """
+    if args.json:  # before any work: a FIFO, a device, a link or a folder there is refused, never replaced
+        check_output_file(args.json, "--json file")
     ref_layers, settings = load_layers(args.reference)
     cand_layers, _ = load_layers(args.candidate)
     names = args.layer or ["final"]
@@ -79,6 +84,9 @@ def run(args):
             else:
                 raise ParameterError(f"{what} {path} has no layer {name!r} (it has: {', '.join(layers)})")
         pairs.append((name, *pair))
+    if args.diff:
+        for name in names:
+            check_output_file(_output_name(args.diff, name, len(names) > 1), "--diff file")
     samples = settings.get("ssao_samples") if isinstance(settings, dict) else None
     results = []
     for name, reference, candidate in pairs:

@@ -3,7 +3,7 @@ import os
 import sys
 
 from ..formats.export import ORACLE_NAME, export
-from ..io import check_output_dir
+from ..formats.manifest import check_run_folder
 from ._commands import COMMANDS
 from ._options import (add_picture_options, add_render_options, camera_from_args, default_out, exposure_from_args,
                        settings_from_args)
@@ -32,7 +32,7 @@ def run(args):
     """Run ``hybridocc export``; returns 0.  Bad input raises HybridoccError (status 2 in ``run_args``)."""
     settings, camera, exposure = settings_from_args(args), camera_from_args(args), exposure_from_args(args)
     compile_note(args.quiet)
-    check_output_dir(args.out)  # before the render, not after it
+    check_run_folder(args.out)  # before the render, not after it
     progress, close = progress_bar(args.quiet)
     try:
         oracle = export(args.out, args.scene, args.probe, settings=settings, camera=camera,

@@ -2,7 +2,7 @@
 import sys
 
 from ..formats.truth import write_truth
-from ..io import check_output_dir
+from ..formats.manifest import check_run_folder
 from ..truth import LEVELS, TruthSettings, render_truth
 from ._commands import COMMANDS
 from ._options import (add_crease_option, add_probe_options, add_scene_argument, add_view_options, camera_from_args,
@@ -57,7 +57,7 @@ def run(args):
                              max_samples=args.max_samples, ray_offset=args.ray_offset, seed=args.seed,
                              probe_rotation=args.probe_rotation, crease_angle=args.crease_angle)
     compile_note(args.quiet)
-    check_output_dir(args.out)  # before the render, not after it
+    check_run_folder(args.out)  # before the render, not after it
     progress, close = progress_bar(args.quiet, unit="px")
     try:
         result = render_truth(args.scene, args.probe, settings=settings, camera=camera_from_args(args),

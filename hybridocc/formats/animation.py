@@ -1,5 +1,5 @@
 """The directory of an animation: ``frame_KKKK/`` render directories, ``preview.gif`` and
-``animation.json`` (docs/animation.md)."""
+``animation.json`` (docs/animation.md), published whole when the last frame is written."""
 import os
 import tempfile
 from dataclasses import asdict
@@ -10,12 +10,11 @@ from PIL import Image
 from .._validate import check_real
 from ..animation.model import DEFAULT_FPS, check_fps
 from ..errors import InputFileError, ParameterError
-from ..io import (DEFAULT_EXPOSURE_EV, atomic_output_dir, auto_exposure, buffer_digest, preview_description,
-                  tonemap_srgb, write_json)
-from ..pipeline import OUTPUT_FORMAT_VERSION
-from .manifest import (ANIMATION_MANIFEST_NAME, FRAME_DIR_FORMAT, PREVIEW_NAME, claim_folder, library_versions,
-                       lights_manifest)
-from .render import preview_image, preview_radiance, write_render
+from ..io import DEFAULT_EXPOSURE_EV, auto_exposure, buffer_digest, preview_description, tonemap_srgb, write_json
+from ..pipeline import OUTPUT_FORMAT_VERSION, RenderResult
+from .manifest import (ANIMATION_MANIFEST_NAME, FRAME_DIR_FORMAT, PREVIEW_NAME, library_versions, lights_manifest,
+                       run_folder)
+from .render import preview_image, preview_radiance, stage_render
 
 __all__ = ["FRAME_DIR_FORMAT", "PREVIEW_NAME", "ANIMATION_MANIFEST_NAME", "PREVIEWS", "MAX_PREVIEW_FRAMES",
            "preview_step", "write_animation"]
@@ -42,22 +41,25 @@ def check_out_dir(out_dir):
 
 
 def write_animation(results, out_dir, *, preview="gif", fps=None, exposure=DEFAULT_EXPOSURE_EV):
-    """Write rendered frames as they come, then the preview and the animation manifest.
+    """Write rendered frames as they come, then the preview and the animation manifest, and
+    publish the folder whole.
 
-    For each RenderResult (in order) ``out_dir/frame_KKKK/`` gets ``buffers.exr``,
-    ``final.png`` and ``manifest.json`` by :func:`hybridocc.formats.render.write_render` -- the
-    same files ``hybridocc render`` writes, all or nothing per frame, ``final.png`` at
-    ``exposure``.  After the last frame ``preview.gif`` (if asked for) and
-    ``animation.json`` appear together.  ``KKKK`` is the frame index, from
-    ``inputs["animation"]["frame"]`` (else the position), 4 digits or more.  Existing
-    files of other frames in ``out_dir`` are left alone; ``animation.json`` lists this run's.
+    For each RenderResult (in order) ``frame_KKKK/`` gets ``buffers.exr``, ``final.png`` and
+    ``manifest.json`` -- the same files ``hybridocc render`` writes, ``final.png`` at
+    ``exposure``; after the last frame, ``preview.gif`` (if asked for) and ``animation.json``.
+    They are written into a staging folder as the frames come (one frame's buffers in memory
+    at a time) and ``out_dir`` appears, or replaces an earlier run's folder, only once
+    everything is written (:func:`hybridocc.formats.manifest.run_folder`): a failure or a kill
+    at any frame leaves the old folder as it was, with no ``frame_0000/`` of this run.  A
+    user's own files in ``out_dir`` stay; an earlier run's frame folders go.  ``KKKK`` is the
+    frame index, from ``inputs["animation"]["frame"]`` (else the position), 4 digits or more.
 
     Parameters
     ----------
     results : iterable of RenderResult
         E.g. :func:`iter_render_animation`; consumed one at a time.
     out_dir : str or os.PathLike
-        Created if missing.
+        Created (with its parents) when everything is written.
     preview : {"gif", "none"}, keyword-only
         ``gif``: an endlessly looping GIF (Pillow) of the frames' previews, all with ONE
         exposure so frames compare; GIF delays are whole centiseconds.
@@ -93,11 +95,20 @@ def write_animation(results, out_dir, *, preview="gif", fps=None, exposure=DEFAU
         except ParameterError:
             raise ParameterError(f"exposure must be a finite EV in [-64, 64] or None (automatic), got {exposure!r}") \
                 from None
-    scale = None  # the GIF's one scale of an automatic exposure
     out_dir = check_out_dir(out_dir)
-    entries, previews, first = [], _PreviewSpool(), None
+    with run_folder(out_dir) as staging, _PreviewSpool() as previews:
+        manifest = _write_frames(staging, results, previews, preview, fps, exposure)
+    return manifest
+
+
+def _write_frames(staging, results, previews, preview, fps, exposure):
+    """Stage every frame, then the preview and ``animation.json``; returns the manifest."""
+    scale = None  # the GIF's one scale of an automatic exposure
+    entries, first = [], None
     used = set()
     for position, result in enumerate(results):
+        if not isinstance(result, RenderResult):
+            raise ParameterError(f"write_animation needs hybridocc.RenderResult frames, got {type(result).__name__}")
         info = result.inputs.get("animation", {})
         k = int(info.get("frame", position))
         directory = FRAME_DIR_FORMAT.format(k)
@@ -111,7 +122,7 @@ def write_animation(results, out_dir, *, preview="gif", fps=None, exposure=DEFAU
         elif result.buffers["final"].shape != first[0].buffers["final"].shape:
             raise ParameterError(f"frame {k} is {result.buffers['final'].shape[:2]} pixels but the first frame is "
                                  f"{first[0].buffers['final'].shape[:2]}")
-        manifest = write_render(result, os.path.join(out_dir, directory), exposure=exposure)
+        manifest = stage_render(staging.subdir(directory), result, exposure=exposure)
         if preview:
             previews.append(preview_image(result, exposure) if scale is None
                             else tonemap_srgb(preview_radiance(result), exposure=scale))
@@ -144,11 +155,9 @@ def write_animation(results, out_dir, *, preview="gif", fps=None, exposure=DEFAU
                       "frame_max": max(frame_times)},
         "versions": library_versions(),
     }
-    with atomic_output_dir(out_dir) as staging, previews:
-        if preview:
-            _write_gif(staging.path(PREVIEW_NAME), previews, fps)
-        write_json(staging.path(ANIMATION_MANIFEST_NAME), manifest)
-    claim_folder(out_dir, used | {ANIMATION_MANIFEST_NAME} | ({PREVIEW_NAME} if preview else set()))
+    if preview:
+        _write_gif(staging.path(PREVIEW_NAME), previews, fps)
+    write_json(staging.path(ANIMATION_MANIFEST_NAME), manifest)
     return manifest
 
 

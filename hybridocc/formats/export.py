@@ -1,8 +1,8 @@
 """``hybridocc export``: every input and every stage output a GPU implementation needs.
 
 Contract (docs/oracle.md, "Export"): :func:`export` renders a configuration with
-:func:`hybridocc.render` and writes, into one directory and all-or-nothing
-(:func:`hybridocc.io.atomic_output_dir`):
+:func:`hybridocc.render` and writes, into one directory published whole
+(:func:`hybridocc.formats.manifest.run_folder`):
 
 * ``oracle.json`` -- the format name and version, every parameter (render settings, camera,
   shadow-map, noise and SSAO parameters, derived scalars such as ``P00``, ``P11`` and the SSAO
@@ -37,18 +37,18 @@ from .._validate import check_int
 from .._version import __version__
 from ..colour import LUMINANCE, luminance
 from ..errors import InputFileError, ParameterError, ResourceError
-from ..io import DEFAULT_EXPOSURE_EV, atomic_output_dir, buffer_digest, describe_buffer, read_exr, read_json, write_json
+from ..io import DEFAULT_EXPOSURE_EV, buffer_digest, describe_buffer, read_exr, read_json, write_json
 from ..model.camera import Camera
 from ..model.lights import Lights
 from ..model.scene import Scene
 from ..model.texture import WRAP_MODES, Texture
-from ..inputs import apply_overrides, available_memory
+from ..inputs import apply_overrides, available_memory, describe_bytes
 from ..pipeline import LAYERS, OUTPUT_FORMAT_VERSION, RenderSettings, render
 from ..scenes import get_scene
 from ..stages.shading import noise_shifts, noise_texture
 from ..stages.shadow import FIT_MARGIN, ShadowFrames, fit_light_frames, light_view_projection, render_shadow_maps
 from ..stages.ssao import DEFAULT_BIAS_FRACTION, dither_rotations, filter_taps, ssao_kernel
-from .manifest import EXR_NAME, MANIFEST_NAME, ORACLE_NAME, PNG_NAME, claim_folder, library_versions
+from .manifest import EXR_NAME, MANIFEST_NAME, ORACLE_NAME, library_versions, run_folder
 from .render import stage_render
 
 __all__ = ["FORMAT", "FORMAT_VERSION", "ORACLE_NAME", "export", "export_arrays", "default_shadow_map_indices",
@@ -154,16 +154,16 @@ def check_export_size(settings, n_maps, out_dir):
     need, have = 2 * maps, available_memory()  # the render's own needs are checked by render()
     what = f"{n_maps} shadow map(s) of {settings.shadow_resolution}^2"
     if need > 0.8 * have:
-        raise ResourceError(f"exporting {what} needs about {need / 2**30:.1f} GiB of memory but only "
-                            f"{have / 2**30:.1f} GiB are available; export fewer maps (e.g. --shadow-maps 0,5,17) "
+        raise ResourceError(f"exporting {what} needs about {describe_bytes(need)} of memory but only "
+                            f"{describe_bytes(have)} are available; export fewer maps (e.g. --shadow-maps 0,5,17) "
                             "or lower the shadow resolution")
     folder = os.path.abspath(os.fspath(out_dir))
     while not os.path.exists(folder):
         folder = os.path.dirname(folder)
     free = shutil.disk_usage(folder).free
     if 2 * maps > free:
-        raise ResourceError(f"exporting {what} writes about {2 * maps / 2**30:.1f} GiB but {folder} has only "
-                            f"{free / 2**30:.1f} GiB free")
+        raise ResourceError(f"exporting {what} writes about {describe_bytes(2 * maps)} but {folder} has only "
+                            f"{describe_bytes(free)} free")
 
 
 def export_arrays(result, scene, *, shadow_maps=None):
@@ -247,14 +247,24 @@ def _array_entry(name, array):
     return entry
 
 
+class _Chunks:
+    """A file seen through its ``write`` only: NumPy then writes an array in 16 MiB chunks
+    through it, so a full disk or ``ulimit -f`` raises the OSError of that write (ENOSPC,
+    EFBIG), where its ``tofile`` path reports only "N requested and M written"; same bytes."""
+
+    def __init__(self, handle):
+        self.write = handle.write
+
+
 def _write_npy(path, array):
     with open(path, "xb") as handle:
-        np.save(handle, array, allow_pickle=False)
+        np.save(_Chunks(handle), array, allow_pickle=False)
 
 
 def _write_bin(path, array):
+    data = np.ascontiguousarray(array, dtype=array.dtype.newbyteorder("<"))
     with open(path, "xb") as handle:
-        handle.write(np.ascontiguousarray(array, dtype=array.dtype.newbyteorder("<")).tobytes())
+        handle.write(data.reshape(-1).view(np.uint8).data)  # the array's bytes, without a copy
 
 
 def export(out_dir, scene="default", probe=None, *, settings=None, camera=None, probe_layout="auto",
@@ -264,8 +274,8 @@ def export(out_dir, scene="default", probe=None, *, settings=None, camera=None, 
     Parameters
     ----------
     out_dir : str or os.PathLike
-        Created with its parents; files of an earlier export with the same names are replaced,
-        all or nothing.
+        Created with its parents; an earlier run's folder is replaced whole (a user's own
+        files in it stay: :func:`hybridocc.formats.manifest.run_folder`).
     scene, probe, settings, camera, probe_layout, progress, **overrides
         As for :func:`hybridocc.render`.
     shadow_maps : list of int, str or None, keyword-only
@@ -295,14 +305,12 @@ def export(out_dir, scene="default", probe=None, *, settings=None, camera=None, 
     }
     if metadata is not None:
         oracle["metadata"] = metadata
-    with atomic_output_dir(out_dir) as staging:
+    with run_folder(out_dir) as staging:
         for name, array in arrays.items():
             _write_npy(staging.path(f"{name}.npy"), array)
             _write_bin(staging.path(f"{name}.bin"), array)
         stage_render(staging, result, exposure=exposure)
-        write_json(staging.path(ORACLE_NAME), oracle)  # staged last: renamed last
-    claim_folder(out_dir, {EXR_NAME, PNG_NAME, MANIFEST_NAME, ORACLE_NAME}
-                 | {f"{name}.{ext}" for name in arrays for ext in ("npy", "bin")})
+        write_json(staging.path(ORACLE_NAME), oracle)
     return oracle
 
 

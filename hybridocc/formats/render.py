@@ -1,13 +1,13 @@
 """The directory of a render: ``buffers.exr`` (every layer), ``final.png`` and ``manifest.json``
-(docs/output_format.md), written all or nothing."""
+(docs/output_format.md), published whole (:func:`hybridocc.formats.manifest.run_folder`)."""
 import os
 from pathlib import Path
 
-from ..io import (DEFAULT_EXPOSURE_EV, atomic_output_dir, preview_description, preview_srgb, read_exr, read_json,
-                  write_exr, write_json, write_png)
+from ..io import (DEFAULT_EXPOSURE_EV, preview_description, preview_srgb, read_exr, read_json, write_exr,
+                  write_json, write_png)
 from ..errors import ParameterError
 from ..pipeline import LAYERS, OPTIONAL_LAYERS, OUTPUT_FORMAT_VERSION, RenderResult
-from .manifest import EXR_NAME, MANIFEST_NAME, PNG_NAME, build_manifest, claim_folder
+from .manifest import EXR_NAME, MANIFEST_NAME, PNG_NAME, build_manifest, run_folder
 
 __all__ = ["write_render", "read_render", "render_manifest", "stage_render"]
 
@@ -41,18 +41,19 @@ def write_render(result, out_dir, *, png=True, exposure=DEFAULT_EXPOSURE_EV):
     """Write ``buffers.exr`` (every layer), ``final.png`` and ``manifest.json`` into ``out_dir``.
 
     ``exposure``: EV of the preview (:func:`~hybridocc.io.preview_srgb`; None = automatic).
-    Returns the manifest dict.  Nothing appears in ``out_dir`` unless every file was written.
+    Returns the manifest dict.  The folder is published whole: a reader (or a kill at any
+    moment) finds the old folder or the new one, never a mixture; a user's own files in it stay
+    (:func:`hybridocc.formats.manifest.run_folder`).
     """
     if not isinstance(result, RenderResult):
         raise ParameterError(f"write_render needs a hybridocc.RenderResult, got {type(result).__name__}")
-    with atomic_output_dir(out_dir) as staging:
-        manifest = stage_render(staging, result, png=png, exposure=exposure)
-    claim_folder(out_dir, (EXR_NAME, PNG_NAME, MANIFEST_NAME) if png else (EXR_NAME, MANIFEST_NAME))
-    return manifest
+    with run_folder(out_dir) as staging:
+        return stage_render(staging, result, png=png, exposure=exposure)
 
 
 def stage_render(staging, result, *, png=True, exposure=DEFAULT_EXPOSURE_EV):
-    """Write a render's three files into an :class:`~hybridocc.io.OutputStaging`; returns the manifest."""
+    """Write a render's three files into a :class:`~hybridocc.io.run_folder.RunStaging` (or an
+    :class:`~hybridocc.io.OutputStaging`); returns the manifest."""
     manifest = render_manifest(result)
     manifest["preview"] = preview_description(exposure)
     manifest["inputs"] = {key: dict(value) if isinstance(value, dict) else value for key, value in manifest["inputs"].items()}

@@ -1,10 +1,10 @@
 """The directory of a ground truth: ``buffers.exr`` (the layers of a render), ``truth_extra.exr``
-(unshadowed, stderr), ``final.png`` and ``manifest.json`` (docs/truth.md), written all or nothing."""
-from ..io import (DEFAULT_EXPOSURE_EV, atomic_output_dir, preview_description, preview_srgb, write_exr, write_json,
-                  write_png)
+(unshadowed, stderr), ``final.png`` and ``manifest.json`` (docs/truth.md), published whole
+(:func:`hybridocc.formats.manifest.run_folder`)."""
+from ..io import DEFAULT_EXPOSURE_EV, preview_description, preview_srgb, write_exr, write_json, write_png
 from ..pipeline import LAYERS, OUTPUT_FORMAT_VERSION
 from ..truth import EXTRA_LAYERS
-from .manifest import EXR_NAME, MANIFEST_NAME, PNG_NAME, TRUTH_EXTRA_NAME, build_manifest, claim_folder
+from .manifest import EXR_NAME, MANIFEST_NAME, PNG_NAME, TRUTH_EXTRA_NAME, build_manifest, run_folder
 
 __all__ = ["EXTRA_EXR_NAME", "build_truth_manifest", "write_truth"]
 
@@ -24,18 +24,17 @@ def build_truth_manifest(result):
 def write_truth(result, out_dir, *, png=True, exposure=DEFAULT_EXPOSURE_EV):
     """Write ``buffers.exr`` (the LAYERS of a render), ``truth_extra.exr`` (unshadowed,
     stderr), ``final.png`` (preview at ``exposure`` EV, :func:`~hybridocc.io.preview_srgb`) and
-    ``manifest.json`` into ``out_dir``, all or nothing.
+    ``manifest.json`` into ``out_dir``, published whole (a user's own files in it stay).
 
     Returns the manifest dict.
     """
     manifest = build_truth_manifest(result)
     manifest["preview"] = preview_description(exposure)
     meta = {"hybridocc.output_format_version": str(OUTPUT_FORMAT_VERSION), "hybridocc.truth_level": result.settings.level}
-    with atomic_output_dir(out_dir) as staging:
+    with run_folder(out_dir) as staging:
         write_exr(staging.path(EXR_NAME), {name: result.buffers[name] for name in LAYERS}, metadata=meta)
         write_exr(staging.path(EXTRA_EXR_NAME), {name: result.buffers[name] for name in EXTRA_LAYERS}, metadata=meta)
         if png:
             write_png(staging.path(PNG_NAME), preview_srgb(result.buffers["final"], exposure))
         write_json(staging.path(MANIFEST_NAME), manifest)
-    claim_folder(out_dir, {EXR_NAME, EXTRA_EXR_NAME, MANIFEST_NAME} | ({PNG_NAME} if png else set()))
     return manifest

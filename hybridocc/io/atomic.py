@@ -2,21 +2,39 @@
 
 Every writer in hybridocc writes a temporary file in the destination directory, flushes and
 fsyncs it, then ``os.replace``-s it onto the final name, so a file appears complete or not at
-all.  :func:`atomic_output_dir` / :func:`write_outputs` extend this to a set of files: all
-temporaries are written first and renamed only once every writer has succeeded; on any error
-all temporaries are removed and no final file of the set appears (docs/output_format.md).
+all; an existing target that is not a regular file (a device, a FIFO, a folder, a symbolic
+link) is refused, never replaced (:func:`check_output_file`).
+
+:func:`hybridocc.io.run_folder.atomic_run_dir` publishes a whole output folder (a render's, a truth's, an export's, an
+animation's) with one rename: the files are written into a sibling staging folder, which is
+then renamed onto the new folder's name or, for an existing folder, exchanged with it in one
+``renameat2(RENAME_EXCHANGE)``; the old folder's entries that are not a run's outputs (a user's
+files) are carried into the new one by hard links first.  :func:`atomic_output_dir` /
+:func:`write_outputs` add a set of files to a folder others share (test artifacts): all
+temporaries are written first and renamed only once every writer has succeeded
+(docs/output_format.md, "Atomicity").
 """
 import contextlib
 import errno
+import hashlib
 import os
 import re
 import secrets
+import shutil
+import socket
+import stat
 
 from ..errors import InputFileError, ParameterError
 
 
 #: a temporary of :func:`_temp_name`: ``.<name>.tmp-<pid>-<12 hex digits>``
 _TEMP = re.compile(r"\.(?P<name>.+)\.tmp-(?P<pid>[0-9]+)-[0-9a-f]{12}")
+#: a staging folder of :func:`~hybridocc.io.run_folder.atomic_run_dir`: ``.<name>.stage-<host>-<pid>-<12 hex digits>``, where
+#: ``<host>`` is 8 hex digits of this machine's name, so that a folder shared by several machines
+#: (a sweep store on a network file system) never loses a live writer's staging folder to another
+#: machine's clean-up (process ids mean nothing across machines)
+_STAGE = re.compile(r"\.(?P<name>.+)\.stage-(?P<host>[0-9a-f]{8})-(?P<pid>[0-9]+)-[0-9a-f]{12}")
+_HOST = hashlib.sha256(socket.gethostname().encode("utf-8", "surrogateescape")).hexdigest()[:8]
 
 
 def _temp_name(final_path):
@@ -32,6 +50,17 @@ def _temp_name(final_path):
     return os.path.join(directory, f".{base}.tmp-{os.getpid()}-{secrets.token_hex(6)}")
 
 
+def stage_name(directory, name):
+    """A new staging folder's path ``directory/.<name>.stage-<host>-<pid>-<random>``."""
+    return os.path.join(directory, f".{name}.stage-{_HOST}-{os.getpid()}-{secrets.token_hex(6)}")
+
+
+def is_temporary(name):
+    """Whether ``name`` is a temporary file or a staging folder of this module (a writer's, live
+    or dead): the names that only ever hold unfinished outputs."""
+    return bool(_TEMP.fullmatch(name) or _STAGE.fullmatch(name))
+
+
 def _pid_alive(pid):
     if pid == os.getpid():
         return True
@@ -44,12 +73,18 @@ def _pid_alive(pid):
     return True
 
 
-def remove_stale_temporaries(directory):
-    """Remove the temporaries (``.<name>.tmp-<pid>-<hex>``) that writers left in ``directory``
-    when they died (their process no longer exists on this machine); returns their names.
+def remove_stale_temporaries(directory, *, files=True):
+    """Remove the temporaries (``.<name>.tmp-<pid>-<hex>``) and staging folders
+    (``.<name>.stage-<host>-<pid>-<hex>``) that writers left in ``directory`` when they died
+    (their process no longer exists on this machine); returns their names.
 
     Called before every write into a directory, so a killed writer's partial file does not stay
-    forever.  Temporaries of live processes -- including other writers running now -- are kept.
+    forever.  Temporaries of live processes -- including other writers running now -- are kept,
+    and so are the staging folders of other machines.  A staging folder holds only a writer's
+    outputs and hard links to files that also live in the folder it was published to
+    (:func:`~hybridocc.io.run_folder.atomic_run_dir`), so removing it never removes a user's file.  ``files=False``
+    leaves the temporary files alone (in the folder above an output folder, which a writer on
+    another machine may share).
     """
     removed = []
     try:
@@ -57,32 +92,46 @@ def remove_stale_temporaries(directory):
     except OSError:
         return removed
     for name in names:
+        path = os.path.join(directory, name)
         match = _TEMP.fullmatch(name)
-        if match and not _pid_alive(int(match["pid"])):
-            try:
-                os.unlink(os.path.join(directory, name))
+        stage = _STAGE.fullmatch(name)
+        try:
+            if match and files and not _pid_alive(int(match["pid"])):
+                os.unlink(path)
                 removed.append(name)
-            except OSError:
-                pass
+            elif stage and stage["host"] == _HOST and not _pid_alive(int(stage["pid"])):
+                remove_tree(path)
+                removed.append(name)
+        except OSError:
+            pass
     return removed
+
+
+def remove_tree(path):
+    """Remove a staging folder (or a file) at ``path``, never following a symbolic link."""
+    if os.path.isdir(path) and not os.path.islink(path):
+        shutil.rmtree(path)
+    else:
+        os.unlink(path)
+
+
+def file_kind(mode):
+    """What a non-regular file is, in words (``a FIFO``, ``a character device``, ...)."""
+    kinds = ((stat.S_ISFIFO, "a FIFO"), (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"),
+             (stat.S_ISSOCK, "a socket"), (stat.S_ISLNK, "a symbolic link"), (stat.S_ISDIR, "a directory"))
+    return next((name for test, name in kinds if test(mode)), "not a file")
 
 
 def check_output_dir(out_dir):
     """Refuse, before any work, an output folder that cannot be written.
 
-    ``out_dir`` must be a directory or not exist yet; its nearest existing ancestor must be a
-    directory in which a file can be created (a probe file is created and removed, so a
-    read-only or immutable folder, a read-only file system and a full one are caught here).
-    Returns ``out_dir`` as a str.
+    ``out_dir`` must be a directory (or a symbolic link to one) or not exist yet; the empty
+    path, a dangling symbolic link and a symbolic link loop are refused (:func:`check_out_path`).
+    Its nearest existing ancestor must be a directory in which a file can be created (a probe
+    file is created and removed, so a read-only or immutable folder, a read-only file system and
+    a full one are caught here).  Returns ``out_dir`` as a str.
     """
-    out_dir = os.fspath(out_dir)
-    if os.path.exists(out_dir) and not os.path.isdir(out_dir):
-        raise InputFileError(f"{out_dir}: output directory path exists and is not a directory")
-    probe_dir = os.path.abspath(out_dir)
-    while not os.path.exists(probe_dir):
-        probe_dir = os.path.dirname(probe_dir)
-    if not os.path.isdir(probe_dir):
-        raise InputFileError(f"{out_dir}: cannot create the output directory, {probe_dir} is not a directory")
+    out_dir, probe_dir = check_out_path(out_dir)
     probe = os.path.join(probe_dir, f".hybridocc-write-check.tmp-{os.getpid()}-{secrets.token_hex(6)}")
     try:
         with open(probe, "xb") as handle:
@@ -92,8 +141,48 @@ def check_output_dir(out_dir):
     except OSError as exc:
         raise InputFileError(f"{out_dir}: cannot write into {probe_dir} ({exc.strerror or exc})") from None
     finally:
-        _remove_quietly(probe)
+        try:
+            os.unlink(probe)
+        except OSError:  # never created (a read-only file system answers EROFS, not ENOENT)
+            pass
     return out_dir
+
+
+def check_out_path(out_dir):
+    """``(out_dir as a str, its nearest existing ancestor)``, or InputFileError when ``out_dir``
+    is empty, exists and is not a directory (through links that resolve), is a dangling
+    symbolic link or a link loop, or lies below something that is not a directory."""
+    out_dir = os.fspath(out_dir)
+    if out_dir == "":
+        raise InputFileError("output directory '': the path is empty; name a folder")
+    _check_dir_entry(out_dir, out_dir)
+    probe_dir = os.path.abspath(out_dir)
+    while not os.path.lexists(probe_dir):
+        probe_dir = os.path.dirname(probe_dir)
+    if probe_dir != os.path.abspath(out_dir):
+        _check_dir_entry(probe_dir, out_dir, ancestor=True)
+    return out_dir, probe_dir
+
+
+def _check_dir_entry(path, out_dir, *, ancestor=False):
+    """Refuse ``path`` (``out_dir`` or its nearest existing ancestor) unless it is missing or a
+    directory, through symbolic links that resolve."""
+    if not os.path.lexists(path):
+        return
+    try:
+        mode = os.stat(path).st_mode
+    except FileNotFoundError:
+        raise InputFileError(f"{out_dir}: {'cannot create the output directory, ' if ancestor else ''}"
+                             f"{path} is a dangling symbolic link (to {os.readlink(path)})") from None
+    except OSError as exc:
+        if exc.errno == errno.ELOOP:
+            raise InputFileError(f"{out_dir}: {'cannot create the output directory, ' if ancestor else ''}"
+                                 f"{path} is a symbolic link loop") from None
+        raise InputFileError(f"{out_dir}: cannot use the output directory ({exc.strerror or exc})") from None
+    if not stat.S_ISDIR(mode):
+        if ancestor:
+            raise InputFileError(f"{out_dir}: cannot create the output directory, {path} is not a directory")
+        raise InputFileError(f"{out_dir}: output directory path exists and is not a directory")
 
 
 def _remove_quietly(path):
@@ -117,7 +206,7 @@ def fsync_dir(directory):
         os.close(fd)
 
 
-def _fsync_file(path):
+def fsync_file(path):
     fd = os.open(path, os.O_RDONLY)
     try:
         os.fsync(fd)
@@ -125,12 +214,40 @@ def _fsync_file(path):
         os.close(fd)
 
 
-def check_destination(path):
-    if os.path.isdir(path):
-        raise InputFileError(f"{path}: cannot write a file, the path is a directory")
+def check_output_file(path, what=None):
+    """``path`` as a str, if a file may be written there: it does not exist yet, in an existing
+    folder, or it is a regular file (not a symbolic link).  Else InputFileError, one line:
+    ``"<what> <path>: is a directory, not a file"``, ``"... is not a regular file (a FIFO);
+    hybridocc writes only regular files"`` (a device, a socket), ``"... is a symbolic link (to
+    X); hybridocc does not write through links"``, ``"... cannot write, directory D does not
+    exist"``.
+
+    A file is written as a temporary renamed onto ``path``: the rename would *replace* a device
+    node, a FIFO or a link rather than write into it (as root, ``/dev/full`` would become a
+    regular file), so such a target is refused, never replaced.  ``what`` (e.g. ``"--json
+    file"``) starts the message; without it the message starts with the path.
+    """
+    path = os.fspath(path)
+    name = f"{what} {path}" if what else path
+    if path == "":
+        raise InputFileError(f"{what or 'output file'} '': the path is empty")
+    try:
+        mode = os.lstat(path).st_mode
+    except FileNotFoundError:
+        mode = None
+    except OSError as exc:  # a name too long, no permission on a folder, a loop above it
+        raise InputFileError(f"{name}: cannot write ({exc.strerror or exc})") from None
+    if mode is not None and stat.S_ISLNK(mode):
+        raise InputFileError(f"{name}: is a symbolic link (to {os.readlink(path)}); hybridocc does not write "
+                             "through links")
+    if mode is not None and stat.S_ISDIR(mode):
+        raise InputFileError(f"{name}: is a directory, not a file")
+    if mode is not None and not stat.S_ISREG(mode):
+        raise InputFileError(f"{name}: is not a regular file ({file_kind(mode)}); hybridocc writes only regular files")
     parent = os.path.dirname(os.path.abspath(path))
     if not os.path.isdir(parent):
-        raise InputFileError(f"{path}: cannot write, directory {parent} does not exist")
+        raise InputFileError(f"{name}: cannot write, directory {parent} does not exist")
+    return path
 
 
 def _publish(tmp, path, exclusive):
@@ -169,16 +286,20 @@ def atomic_path(path, *, exclusive=False, outcome=None):
     is left as it was; OS errors become InputFileError naming ``path``.
     """
     path = os.fspath(path)
-    check_destination(path)
+    check_output_file(path)
     remove_stale_temporaries(os.path.dirname(os.path.abspath(path)))
     tmp = _temp_name(path)
     try:
         yield tmp
-        _fsync_file(tmp)
+        fsync_file(tmp)
         published = _publish(tmp, path, exclusive)
     except BaseException as exc:
-        if isinstance(exc, OSError):
-            raise InputFileError(f"{path}: cannot write ({exc})") from exc
+        # OSError: a full disk (ENOSPC), a file over `ulimit -f` (EFBIG), a read-only file system;
+        # OpenEXR reports the same failures as a plain RuntimeError ("Failed to write pixel data
+        # ..."); its subclasses (RecursionError, NotImplementedError, a caller's own) are bugs
+        if isinstance(exc, OSError) or type(exc) is RuntimeError:
+            reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc).replace(tmp, path)
+            raise InputFileError(f"{path}: cannot write ({reason})") from exc
         raise
     finally:
         _remove_quietly(tmp)  # already gone after a rename; a link leaves it behind
@@ -197,7 +318,7 @@ def write_bytes_atomic(path, data, *, exclusive=False):
     return outcome[0]
 
 
-_PLAIN_NAME = re.compile(r"[^./\\\x00][^/\\\x00]*")
+PLAIN_NAME = re.compile(r"[^./\\\x00][^/\\\x00]*")
 
 
 class OutputStaging:
@@ -221,14 +342,12 @@ class OutputStaging:
             with ``.`` (names starting with a dot are reserved for temporaries), unique
             within the block.
         """
-        if not isinstance(name, str) or not _PLAIN_NAME.fullmatch(name):
+        if not isinstance(name, str) or not PLAIN_NAME.fullmatch(name):
             raise ParameterError(
                 f"output file name must be a plain name not starting with '.', got {name!r}")
         if name in self._staged:
             raise ParameterError(f"output file {name!r} is staged twice")
-        final = os.path.join(self.out_dir, name)
-        if os.path.isdir(final):
-            raise InputFileError(f"{final}: cannot write a file, the path is a directory")
+        final = check_output_file(os.path.join(self.out_dir, name))
         tmp = _temp_name(final)
         self._staged[name] = tmp
         return tmp
@@ -242,7 +361,7 @@ class OutputStaging:
             if not os.path.isfile(tmp):
                 raise InputFileError(
                     f"{os.path.join(self.out_dir, name)}: the writer did not create the file")
-            _fsync_file(tmp)
+            fsync_file(tmp)
         for name, tmp in self._staged.items():
             os.replace(tmp, os.path.join(self.out_dir, name))
         fsync_dir(self.out_dir)
@@ -263,7 +382,8 @@ def _make_out_dir(out_dir):
 
 @contextlib.contextmanager
 def atomic_output_dir(out_dir):
-    """Write a set of files into ``out_dir`` so that they all appear, or none does.
+    """Write a set of files into ``out_dir`` so that they all appear, or none does (in a
+    folder others share: a run's own folder is published whole by :func:`~hybridocc.io.run_folder.atomic_run_dir`).
 
     ``out_dir`` (and its parents) is created if missing.  Inside the block, write each file to
     ``staging.path(name)``; each such path is a temporary ``.<name>.tmp-<pid>-<random>`` in
@@ -292,7 +412,10 @@ def atomic_output_dir(out_dir):
     staging = OutputStaging(_make_out_dir(out_dir))
     try:
         yield staging
-        staging._commit()
+        try:
+            staging._commit()
+        except OSError as exc:
+            raise InputFileError(f"{staging.out_dir}: cannot write ({exc.strerror or exc})") from exc
     finally:
         staging._discard()
 

@@ -1,6 +1,7 @@
 """Animations: frames equal standalone renders, the light list is sampled once, non-manifold
 meshes render, mesh sequences check their topology, and the ``animate`` command's files."""
 import json
+import os
 import subprocess
 import sys
 from dataclasses import replace
@@ -426,7 +427,9 @@ def test_animate_help_and_a_subprocess_error_are_one_line(tmp_path):
     assert not (tmp_path / "x").exists()
 
 
-def test_write_animation_keeps_finished_frames_when_a_later_frame_fails(tmp_path):
+def test_write_animation_writes_nothing_when_a_later_frame_fails(tmp_path):
+    """The folder is published whole (docs/output_format.md): a failure at frame 1 leaves no
+    frame_0000/ of this run, and an earlier run's folder as it was."""
     results = anim.iter_render_animation("flag", frames=2, settings=SMALL)
 
     def failing():
@@ -435,7 +438,7 @@ def test_write_animation_keeps_finished_frames_when_a_later_frame_fails(tmp_path
 
     with pytest.raises(HybridoccError, match="went wrong"):
         ho.write_animation(failing(), tmp_path / "out")
-    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["frame_0000"]
+    assert not (tmp_path / "out").exists() and os.listdir(tmp_path) == []
     with pytest.raises(ParameterError, match="no frames"):
         ho.write_animation(iter(()), tmp_path / "empty")
     assert not (tmp_path / "empty").exists()

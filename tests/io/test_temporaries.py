@@ -82,3 +82,34 @@ def test_without_hard_links_an_exclusive_write_falls_back_to_a_rename(tmp_path, 
     assert write_bytes_atomic(path, b"other", exclusive=True) is False  # still never over a file there
     assert path.read_bytes() == b"data"
     assert sorted(os.listdir(tmp_path)) == ["marker"]
+
+
+def test_a_dead_writers_staging_folder_goes_a_live_ones_and_another_machines_stay(tmp_path):
+    """Staging folders of atomic_run_dir: removed when their process died on this machine; a
+    live process's, and any of another machine (its process ids mean nothing here), are kept."""
+    from hybridocc.io.atomic import _HOST
+    from hybridocc.io.run_folder import atomic_run_dir
+
+    dead = tmp_path / f".run.stage-{_HOST}-{dead_pid()}-0123456789ab"
+    live = tmp_path / f".run.stage-{_HOST}-{os.getpid()}-0123456789ab"
+    other = tmp_path / f".run.stage-{'0' * 8 if _HOST != '0' * 8 else '1' * 8}-{dead_pid()}-0123456789ab"
+    for folder in (dead, live, other):
+        (folder / "sub").mkdir(parents=True)
+        (folder / "sub" / "buffers.exr").write_bytes(b"partial")
+    with atomic_run_dir(tmp_path / "run") as staging:
+        write_exr(staging.path("buffers.exr"), {"a": np.zeros((2, 2), np.float32)})
+    assert not dead.exists() and live.exists() and other.exists()
+    assert os.listdir(tmp_path / "run") == ["buffers.exr"]
+
+
+def test_a_run_folder_killed_before_publishing_leaves_only_a_staging_folder_the_next_write_removes(tmp_path):
+    script = ("import os, numpy as np\n"
+              "from hybridocc.io import write_exr\n"
+              "from hybridocc.io.run_folder import atomic_run_dir\n"
+              "with atomic_run_dir(%r) as s:\n"
+              "    write_exr(s.path('buffers.exr'), {'a': np.zeros((4, 4), np.float32)})\n"
+              "    os.kill(os.getpid(), 9)\n") % str(tmp_path / "run")
+    subprocess.run([sys.executable, "-c", script])
+    left = os.listdir(tmp_path)
+    assert len(left) == 1 and left[0].startswith(".run.stage-"), left  # no `run` folder, empty or not
+    assert remove_stale_temporaries(tmp_path) == left and os.listdir(tmp_path) == []
