@@ -1,9 +1,10 @@
 """``hybridocc render [SCENE]``: render and write buffers.exr, final.png and manifest.json;
-``--verify MANIFEST`` re-renders a manifest and compares every buffer's bits."""
+``--verify MANIFEST`` re-renders a manifest and compares every buffer's bits: the manifest's
+digest, the stored file's and the fresh render's (:func:`hybridocc.oracle.reproducibility.verify_manifest`)."""
 import sys
 
+from ..formats.manifest import check_run_folder
 from ..formats.render import write_render
-from ..io import check_output_dir
 from ..oracle.reproducibility import verify_manifest
 from ..pipeline import render
 from ._commands import COMMANDS
@@ -12,7 +13,6 @@ from ._options import (add_picture_options, add_render_options, camera_from_args
 from ._progress import compile_note, progress_bar
 
 __all__ = ["add_parser", "run"]
-
 
 def add_parser(subparsers):
     parser = subparsers.add_parser(
@@ -24,10 +24,11 @@ def add_parser(subparsers):
     add_picture_options(parser)
     parser.add_argument("--verify", metavar="MANIFEST", default=None,
                         help="instead of rendering anew, re-render the configuration recorded in MANIFEST "
-                             "(a manifest.json) and report buffer by buffer whether the bits match; "
-                             "exit 0 if all match, 1 if any differs (other options are ignored)")
+                             "(a manifest.json) and report buffer by buffer whether the digest MANIFEST records, "
+                             "the layer stored in buffers.exr beside it and the fresh render agree bit for bit, "
+                             "and whether final.png holds the fresh render's preview; exit 0 if all agree, 1 if "
+                             "any differs or a stored file is missing or unreadable (other options are ignored)")
     return parser
-
 
 def run_verify(args):
     progress, close = progress_bar(args.quiet)
@@ -38,13 +39,12 @@ def run_verify(args):
     print(report.format())
     return 0 if report.ok else 1
 
-
 def run(args):
     if args.verify is not None:
         return run_verify(args)
     settings, camera, exposure = settings_from_args(args), camera_from_args(args), exposure_from_args(args)
     compile_note(args.quiet)
-    check_output_dir(args.out)  # before the render, not after it
+    check_run_folder(args.out)  # before the render, not after it
     progress, close = progress_bar(args.quiet)
     try:
         result = render(args.scene, args.probe, settings=settings, camera=camera, probe_layout=args.probe_layout,

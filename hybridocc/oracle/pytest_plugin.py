@@ -13,7 +13,10 @@ Contract (docs/oracle.md, "pytest plugin"):
   store instead (:func:`hybridocc.testing.reference_from_store`, docs/sweep.md).
 * ``--hybridocc-cache DIR`` -- the cache (default: ``hybridocc`` in pytest's cache directory,
   ``.pytest_cache/d/hybridocc``).  ``--hybridocc-update`` -- render every requested
-  reference again, once per session.
+  reference again, once per session.  ``--hybridocc-verify`` -- likewise, and warn where the
+  cache held other bits than the fresh render (the one check against a cache rewritten whole;
+  without it every cached reference is checked against its request, the cache's own index and
+  its SHA-256s, and rendered again with a warning if it fails: :func:`hybridocc.testing.reference`).
 * ``--hybridocc-artifacts DIR`` -- where ``ref.assert_matches`` writes the result, reference
   and diff images of a failing comparison, one sub-directory per test (default:
   ``hybridocc-artifacts`` in pytest's base temporary directory).  ``hybridocc_artifacts`` is
@@ -35,7 +38,7 @@ from .testing import Configuration, ReferenceMismatch, configuration, reference,
 
 @dataclass
 class _State:
-    updated: set = field(default_factory=set)  # cache keys rendered again in this session
+    updated: set = field(default_factory=set)  # cache keys rendered again (update / verify) in this session
     artifacts: list = field(default_factory=list)  # (nodeid, [paths])
 
 
@@ -48,6 +51,9 @@ def pytest_addoption(parser):
                     help="cache of hybridocc reference exports (default: .pytest_cache/d/hybridocc)")
     group.addoption("--hybridocc-update", action="store_true", default=False,
                     help="render every requested hybridocc reference again (once per session)")
+    group.addoption("--hybridocc-verify", action="store_true", default=False,
+                    help="render every requested hybridocc reference again (once per session) and warn "
+                         "where the cache held other bits")
     group.addoption("--hybridocc-artifacts", metavar="DIR", default=None,
                     help="where failing hybridocc comparisons write result, reference and diff images "
                          "(default: hybridocc-artifacts in pytest's base temporary directory)")
@@ -108,6 +114,7 @@ def hybridocc_reference(request, hybridocc_cache_dir, hybridocc_artifacts):
     """
     state = request.config.stash[_STATE]
     update = request.config.getoption("hybridocc_update")
+    verify = request.config.getoption("hybridocc_verify")
 
     def get(config=None, *, store=None, key=None, **kwargs):
         if store is not None or key is not None:  # an entry of a sweep store (docs/sweep.md)
@@ -116,7 +123,8 @@ def hybridocc_reference(request, hybridocc_cache_dir, hybridocc_artifacts):
             return reference_from_store(store, key, artifacts_dir=hybridocc_artifacts, **kwargs)
         conf = config if isinstance(config, Configuration) else configuration(config, **kwargs)
         key = conf.key()
-        ref = reference(conf, cache_dir=hybridocc_cache_dir, update=update and key not in state.updated,
+        again = key not in state.updated  # update / verify render each reference once per session
+        ref = reference(conf, cache_dir=hybridocc_cache_dir, update=update and again, verify=verify and again,
                         artifacts_dir=hybridocc_artifacts)
         state.updated.add(key)
         return ref

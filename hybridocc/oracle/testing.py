@@ -15,6 +15,12 @@ Contract (docs/oracle.md, "Testing"):
   ``cache_dir/v<OUTPUT_FORMAT_VERSION>/<name>-<key>``, where the key is the SHA-256 of the
   configuration (scene, probe -- by content for files and arrays --, settings except the
   performance-only ``shadow_batch_size``, exported shadow maps) and the output-format version.
+  A cached export is used only if its ``oracle.json`` records that key, that configuration and
+  those settings, its content is the one the cache's own index (``cache_dir/v<N>/index/<key>.json``,
+  outside the export's folder) recorded when it was rendered, and every array matches its
+  SHA-256; otherwise it is rendered again, with a :class:`~hybridocc.errors.HybridoccWarning`
+  saying why.  ``verify=True`` renders it again in any case and warns if the cache held other
+  bits (a cache rewritten whole, index included, is only caught that way: docs/oracle.md).
   A :class:`Reference` gives the stage outputs (``ref["ao"]``), the exported inputs
   (``ref.inputs["ssao_kernel"]``, ``ref.path`` for foreign loaders) and
   :meth:`Reference.assert_matches`.  The pytest plugin (:mod:`hybridocc.oracle.pytest_plugin`) wraps
@@ -25,16 +31,17 @@ import json
 import os
 import re
 import tempfile
+import warnings
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 
 from .. import pipeline
-from ..errors import ParameterError
+from ..errors import HybridoccError, HybridoccWarning, ParameterError
 from ..formats.export import Export, export, load_export
-from ..formats.store import Store
-from ..io import atomic_output_dir, buffer_digest, file_digest, write_exr, write_png
+from ..formats.store import Store, canonical_json
+from ..io import atomic_output_dir, buffer_digest, file_digest, read_json, write_exr, write_json, write_png
 from ..model.probe import Probe
 from ..model.scene import Scene
 from ..pipeline import RenderSettings
@@ -43,7 +50,8 @@ from .compare import compare
 from .pictures import layer_preview
 
 __all__ = ["CONFIGURATIONS", "Configuration", "configuration", "Reference", "reference", "ReferenceMismatch",
-           "assert_matches_reference", "write_artifacts", "reference_from_store"]
+           "assert_matches_reference", "write_artifacts", "reference_from_store", "cached_reference_problem",
+           "reference_digest", "CACHE_INDEX_DIR"]
 
 SMALL = dict(width=64, height=48, lights=8, shadow_resolution=64, ssao_samples=8)
 
@@ -167,7 +175,71 @@ def configuration(name=None, *, scene=None, probe=None, probe_layout="auto", set
                          else probe, resolved, probe_layout, shadow_maps)
 
 
-def reference(config=None, *, cache_dir, update=False, artifacts_dir=None, **kwargs):
+#: the cache's own index, beside the exports: ``cache_dir/v<N>/index/<key>.json``
+CACHE_INDEX_DIR = "index"
+
+
+def reference_digest(meta):
+    """SHA-256 of the canonical JSON of an export's whole ``oracle.json`` (settings, parameters,
+    inputs, every array's SHA-256, metadata): what the cache's index records of a reference."""
+    return hashlib.sha256(canonical_json(meta).encode("ascii")).hexdigest()
+
+
+def _setting_differences(recorded, wanted):
+    """``"lights 16 (asked 8), ..."``: settings of ``oracle.json`` that differ from the request."""
+    names = sorted(n for n in set(recorded) | set(wanted) if n != "shadow_batch_size" and recorded.get(n) != wanted.get(n))
+    return ", ".join(f"{n} {recorded.get(n)!r} (asked {wanted.get(n)!r})" for n in names[:4])
+
+
+def cached_reference_problem(path, index_file, config, key):
+    """``(Export or None, reason)``: the cached export at ``path`` if it is the one ``config``
+    asks for, else None and why not ("" when there is none).
+
+    Checked, cheapest first: ``oracle.json`` reads and records ``key`` and ``config``'s
+    description in its metadata; its settings are the requested ones; the cache's index file
+    ``index_file`` (outside the export's folder) records ``key`` and this ``oracle.json``'s
+    :func:`reference_digest`; every array and the buffers.exr / manifest.json beside them match
+    the SHA-256s of ``oracle.json`` (:meth:`~hybridocc.formats.export.Export.verify`).
+    """
+    if not os.path.lexists(path):
+        return None, ""
+    try:
+        loaded = load_export(path)
+    except Exception as exc:  # noqa: BLE001 - missing, partial or foreign: render it again
+        return None, f"its oracle.json is unreadable ({exc})"
+    meta = loaded.meta
+    description = json.loads(json.dumps(config.description()))  # as it reads back from oracle.json
+    metadata = meta.get("metadata") if isinstance(meta.get("metadata"), dict) else {}
+    if metadata.get("cache_key") != key or metadata.get("configuration") != description:
+        return None, "its oracle.json records another configuration or cache key"
+    settings = meta.get("settings")
+    if not isinstance(settings, dict) or _setting_differences(settings, description["settings"]):
+        return None, (f"its oracle.json records other settings than asked: "
+                      f"{_setting_differences(settings if isinstance(settings, dict) else {}, description['settings'])}")
+    try:
+        index = read_json(index_file)
+    except HybridoccError:
+        return None, f"the cache's index has no record of it ({index_file})"
+    if not isinstance(index, dict) or index.get("cache_key") != key or index.get("reference_sha256") != reference_digest(meta):
+        return None, f"its oracle.json is not the one the cache's index ({index_file}) recorded when it was rendered"
+    try:
+        loaded.verify()  # every array against its SHA-256: a damaged cache is rendered again
+    except Exception as exc:  # noqa: BLE001 - damaged, truncated or missing arrays
+        return None, f"a file differs from oracle.json ({exc})"
+    return loaded, ""
+
+
+def _render_reference(config, key, path, index_file):
+    """Export ``config`` into ``path`` and record it in the cache's index; returns the Export."""
+    export(path, config.scene, config.probe, settings=config.settings, probe_layout=config.probe_layout,
+           shadow_maps=config.shadow_maps, metadata={"cache_key": key, "configuration": config.description()})
+    loaded = load_export(path)
+    index_file.parent.mkdir(parents=True, exist_ok=True)
+    write_json(index_file, {"cache_key": key, "directory": path.name, "reference_sha256": reference_digest(loaded.meta)})
+    return loaded
+
+
+def reference(config=None, *, cache_dir, update=False, verify=False, artifacts_dir=None, **kwargs):
     """The :class:`Reference` of a configuration, from the cache or rendered and exported now.
 
     Parameters
@@ -178,33 +250,34 @@ def reference(config=None, *, cache_dir, update=False, artifacts_dir=None, **kwa
     cache_dir : str or os.PathLike, keyword-only
         Root of the cache; created if missing.
     update : bool
-        Render and export again even if cached.  A cached export whose ``oracle.json`` is
-        missing, foreign or of another key, or one of whose arrays (.npy or .bin) does not
-        match its recorded SHA-256, is rendered and exported again.
+        Render and export again even if cached.  A cached export that is not the one asked for
+        (:func:`cached_reference_problem`: its ``oracle.json`` missing, foreign, of another key,
+        configuration or settings, not the one the cache's index recorded, or an array that does
+        not match its SHA-256) is rendered and exported again, with a HybridoccWarning that says why.
+    verify : bool
+        Render and export again, and warn (HybridoccWarning) if the cached export held other bits
+        than the fresh render: the check against a cache rewritten whole, its index included.
     artifacts_dir : str or os.PathLike, optional
         Where :meth:`Reference.assert_matches` writes images on failure.
     """
     config = config if isinstance(config, Configuration) else configuration(config, **kwargs)
 
     key = config.key()
-    path = Path(cache_dir) / f"v{pipeline.OUTPUT_FORMAT_VERSION}" / config.directory_name()
-    loaded = None
-    if not update:
-        try:
-            loaded = load_export(path)
-        except Exception:  # noqa: BLE001 - missing, partial or foreign: render it again
-            loaded = None
-        if loaded is not None and loaded.meta.get("metadata", {}).get("cache_key") != key:
-            loaded = None
-        if loaded is not None:
-            try:
-                loaded.verify()  # every array against its SHA-256: a damaged cache is rendered again
-            except Exception:  # noqa: BLE001 - damaged, truncated or missing arrays
-                loaded = None
-    if loaded is None:
-        export(path, config.scene, config.probe, settings=config.settings, probe_layout=config.probe_layout,
-               shadow_maps=config.shadow_maps, metadata={"cache_key": key, "configuration": config.description()})
-        loaded = load_export(path)
+    root = Path(cache_dir) / f"v{pipeline.OUTPUT_FORMAT_VERSION}"
+    path, index_file = root / config.directory_name(), root / CACHE_INDEX_DIR / f"{key}.json"
+    loaded, reason = cached_reference_problem(path, index_file, config, key)
+    if loaded is None and reason and not update:
+        warnings.warn(f"hybridocc reference cache {path}: rendered again, {reason}", HybridoccWarning, stacklevel=2)
+    if loaded is None or update or verify:
+        cached = loaded
+        loaded = _render_reference(config, key, path, index_file)
+        if verify and cached is not None:
+            before = {n: e.get("sha256") for n, e in cached.meta["arrays"].items()}
+            differ = sorted(n for n, e in loaded.meta["arrays"].items() if before.get(n) != e["sha256"])
+            if differ or set(before) != set(loaded.meta["arrays"]):
+                warnings.warn(f"hybridocc reference cache {path}: held other bits than a fresh render "
+                              f"({', '.join(differ[:4]) or 'other arrays'}); replaced by the fresh render",
+                              HybridoccWarning, stacklevel=2)
     return Reference(config, loaded, None if artifacts_dir is None else Path(artifacts_dir))
 
 

@@ -17,8 +17,10 @@ from ..formats.export import export
 from ..formats.render import write_render
 from ..formats.store import Store, index_record
 from ..formats.truth import write_truth
-from ..io import read_json
+from ..formats.manifest import PNG_NAME
+from ..io import buffer_digest, read_json
 from ..model.camera import Camera
+from ..oracle.reproducibility import png_pixels
 from ..pipeline import RenderSettings, render
 from ..truth.render import TruthSettings, render_truth
 from .planning import resolve_probe_source
@@ -102,12 +104,26 @@ def execute_entry(entry, store_root, numba_threads=None):
     return index_record(store.write_entry(entry["key"], meta, writer))
 
 
+#: the name, among :func:`recompute_digests`' digests, of the SHA-256 of ``final.png``'s decoded
+#: pixels (the PNG's bytes depend on the zlib build; entry.json records no such digest)
+PREVIEW_DIGEST = "pixels:final.png"
+
+
+def preview_shape(entry):
+    """(H, W, 3): the shape of an entry's ``final.png`` (the camera of its inputs)."""
+    camera = entry["inputs"]["camera"]
+    return (int(camera["height"]), int(camera["width"]), 3)
+
+
 def recompute_digests(entry, numba_threads=None):
-    """Run on a worker: produce the entry again in a temporary directory; returns its digests."""
+    """Run on a worker: produce the entry again in a temporary directory; returns its digests
+    (as :func:`produce`) and :data:`PREVIEW_DIGEST`, that of the fresh ``final.png``'s pixels."""
     _set_numba_threads(numba_threads)
     directory = tempfile.mkdtemp(prefix="hybridocc-verify-")
     try:
-        return produce(entry, directory)
+        digests = produce(entry, directory)
+        digests[PREVIEW_DIGEST] = buffer_digest(png_pixels(Path(directory) / PNG_NAME, preview_shape(entry)))
+        return digests
     finally:
         shutil.rmtree(directory, ignore_errors=True)
 

@@ -25,7 +25,7 @@ def write_files(folder):
     folder.mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(13)
     files = {
-        "random.obj": rng.bytes(3000), "empty.glb": b"", "empty.obj": b"",
+        "random.obj": rng.bytes(3000), "tiny.obj": b"v 0 0 0\nv 1e-30 0 0\nv 0 0 1e-30\nf 1 2 3\n", "empty.glb": b"", "empty.obj": b"",
         "index0.obj": (OBJ_HEAD + "f 0 1 2\n").encode(), "index9.obj": (OBJ_HEAD + "f 1 2 9\n").encode(),
         "letters.obj": (OBJ_HEAD + "f a b c\n").encode(),
         "huge.obj": b"v 0 0 0\nv 1e30 0 0\nv 0 0 1e30\nf 1 2 3\n",
@@ -125,7 +125,8 @@ CLI_CASES = [
     ("out-is-a-file", ["render", "sphere", "--out", F("good.obj")], "is not a directory"),
     ("out-under-a-file", ["render", "sphere", "--out", F("good.obj/sub")], "is not a directory"),
     ("out-read-only-fs", ["render", "sphere", "--out", "/proc/hybridocc-out"], "cannot"),
-    ("verify-missing", ["render", "--verify", "nope.json"], "cannot read"),
+    ("verify-missing", ["render", "--verify", "nope.json"], "nope.json: no such file"),
+    ("scale-1e-30", ["render", F("tiny.obj")], "below the supported 1e-18"),
     ("verify-invalid-json", ["render", "--verify", F("notes.json")], "invalid JSON"),
     ("verify-not-a-manifest", ["render", "--verify", F("empty.json")], "not a hybridocc render manifest"),
     ("verify-no-buffers", ["render", "--verify", F("no_buffers.json")], "no 'buffers'"),
@@ -270,14 +271,14 @@ def test_the_table_has_at_least_forty_cases_through_each_door():
     assert len(CLI_CASES) >= 40 and len(API_CASES) >= 40
 
 
-@pytest.mark.parametrize("scene, probe, fragment", [
-    ("tiny.obj", None, "covers no pixel"),
-    ("sphere", "black.exr", "zero irradiance"),
-], ids=["1e-30-triangle", "all-zero-probe"])
-def test_a_legitimately_empty_image_renders_with_one_warning_line(scene, probe, fragment, world, tmp_path, capsys):
-    (world["files"] / "tiny.obj").write_text("v 0 0 0\nv 1e-30 0 0\nv 0 0 1e-30\nf 1 2 3\n")
-    argv = ["render", str(world["files"] / scene) if scene.endswith(".obj") else scene, *TINY, "--out",
-            str(tmp_path / "run")]
+@pytest.mark.parametrize("camera, probe, fragment", [
+    ("0,0,5:10,0,5", None, "covers no pixel"),  # the sphere beside the view
+    (None, "black.exr", "zero irradiance"),
+], ids=["looking-aside", "all-zero-probe"])
+def test_a_legitimately_empty_image_renders_with_one_warning_line(camera, probe, fragment, world, tmp_path, capsys):
+    argv = ["render", "sphere", *TINY, "--out", str(tmp_path / "run")]
+    if camera:
+        argv += ["--camera", camera]
     if probe:
         argv += ["--probe", str(world["files"] / probe)]
     capsys.readouterr()
@@ -285,6 +286,7 @@ def test_a_legitimately_empty_image_renders_with_one_warning_line(scene, probe, 
     err = capsys.readouterr().err
     assert err.strip().splitlines() == [l for l in err.strip().splitlines() if l.startswith("hybridocc: warning: ")]
     assert len(err.strip().splitlines()) == 1 and fragment in err
+    away = ho.Camera((0.0, 0.0, 5.0), (10.0, 0.0, 5.0), width=SMALL["width"], height=SMALL["height"])
     with pytest.warns(ho.HybridoccWarning, match=fragment):
-        ho.render(ho.load_scene(world["files"] / "tiny.obj") if scene.endswith(".obj") else scene,
-                  None if probe is None else str(world["files"] / probe), **{k: v for k, v in SMALL.items()})
+        ho.render("sphere", None if probe is None else str(world["files"] / probe), camera=away if camera else None,
+                  **{k: v for k, v in SMALL.items() if camera is None or k not in ("width", "height")})

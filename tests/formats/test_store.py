@@ -10,7 +10,7 @@ import pytest
 import hybridocc as ho
 from hybridocc.cli import main
 from hybridocc.errors import InputFileError, ParameterError
-from hybridocc.io import read_exr
+from hybridocc.io import file_digest, read_exr
 from hybridocc.formats.store import ENTRY_NAME, Store, parse_entry_reference
 from hybridocc.sweep import execute_entry, parse_spec, plan
 from hybridocc.testing import reference_from_store
@@ -211,3 +211,194 @@ def test_the_pytest_fixture_takes_a_store_entry(pytester, store, monkeypatch):
     result = pytester.runpytest("-p", "hybridocc.oracle.pytest_plugin", "-W", "ignore::pytest.PytestAssertRewriteWarning")
     result.assert_outcomes(passed=2, failed=1)
     result.stdout.fnmatch_lines(["*ParameterError: *2 store entries match scene='sphere'; they differ in lights*"])
+
+
+# ------------------------------------------------------------------- consistency and atomicity
+
+
+@pytest.mark.parametrize("edit, reason", [
+    (lambda meta, p: meta["parameters"].update(lights=999), "its parameters disagree with its inputs in lights"),
+    (lambda meta, p: meta["parameters"].update(scene="sphere"), "its parameters name scene 'sphere', manifest.json 'plane'"),
+    (lambda meta, p: meta["files"].pop("buffers.exr"), "entry.json lists no buffers.exr"),
+    (lambda meta, p: meta["digests"].update(ao="0" * 64), "manifest.json records other buffer digests than entry.json"),
+    (lambda meta, p: (p / "manifest.json").write_text((p / "manifest.json").read_text().replace(
+        '"lights": 2', '"lights": 7')), "manifest.json records other settings"),
+])
+def test_an_entry_that_contradicts_itself_is_damaged(tmp_path, edit, reason):
+    """Every file's bytes as entry.json records them (the SHA-256s recomputed after the edit),
+    but what the files say disagrees with the key's inputs: damaged, so no lookup returns it."""
+    store = Store(tmp_path / "s", create=True)
+    (entry,) = entries(scene=["plane"])
+    store.append_index([execute_entry(entry, store.root)])
+    path = store.path(entry["key"])
+    meta = json.loads((path / ENTRY_NAME).read_text())
+    edit(meta, path)
+    meta["files"] = {name: file_digest(path / name) for name in meta["files"]}
+    (path / ENTRY_NAME).write_text(json.dumps(meta))
+    status, why = store.check(entry["key"])
+    assert status == "damaged" and reason in why
+    with pytest.raises(InputFileError, match="damaged"):
+        store.entry(entry["key"])
+
+
+def prepared_entry(tmp_path_factory):
+    """A complete entry written once, to copy from: (its directory, its entry.json)."""
+    store = Store(tmp_path_factory.mktemp("prepared") / "s", create=True)
+    (entry,) = entries(scene=["plane"])
+    execute_entry(entry, store.root)
+    path = store.path(entry["key"])
+    return path, json.loads((path / ENTRY_NAME).read_text())
+
+
+@pytest.fixture(scope="module")
+def prepared(tmp_path_factory):
+    return prepared_entry(tmp_path_factory)
+
+
+def copying_writer(source):
+    """A writer that copies an entry's files (not entry.json) into the staging directory."""
+    import shutil
+
+    def writer(directory):
+        meta = json.loads((source / ENTRY_NAME).read_text())
+        for name in sorted(meta["files"]):
+            shutil.copy(source / name, directory / name)
+        return {"digests": meta["digests"], "time_s": meta["time_s"]}
+
+    return writer
+
+
+def entry_meta(meta):
+    return {k: meta[k] for k in ("method", "inputs", "parameters", "task", "worker", "hybridocc_version")}
+
+
+def assert_whole_or_absent(store, key):
+    """The entry is valid or not there at all -- never damaged, never half there."""
+    status, why = store.check(key)
+    assert status in ("valid", "missing"), why
+    if status == "missing":
+        assert not store.path(key).exists()
+        with pytest.raises(InputFileError, match="missing"):
+            store.entry(key)
+    return status
+
+
+@pytest.mark.parametrize("step", ["writer", "entry.json", "fsync of staging", "rename"])
+@pytest.mark.parametrize("before", ["no entry", "a damaged entry"])
+def test_a_failure_at_any_step_of_write_entry_leaves_no_half_entry(tmp_path, monkeypatch, prepared, step, before):
+    import hybridocc.formats.store as store_module
+
+    source, meta = prepared
+    key = meta["key"]
+    store = Store(tmp_path / "s", create=True)
+    if before == "a damaged entry":
+        store.write_entry(key, entry_meta(meta), copying_writer(source))
+        (store.path(key) / "final.png").write_bytes(b"damaged")
+    writer = copying_writer(source)
+
+    def fail(*args, **kwargs):
+        raise OSError(28, "No space left on device (simulated)")
+
+    if step == "writer":
+        def writer(directory):  # noqa: F811 - one file written, then a failure
+            (directory / "buffers.exr").write_bytes((source / "buffers.exr").read_bytes())
+            fail()
+    elif step == "entry.json":
+        monkeypatch.setattr(store_module, "write_json", fail)
+    elif step == "fsync of staging":
+        monkeypatch.setattr(store_module, "fsync_dir", fail)
+    else:
+        monkeypatch.setattr(store_module.os, "rename", fail)
+    with pytest.raises(OSError, match="simulated"):
+        store.write_entry(key, entry_meta(meta), writer)
+    monkeypatch.undo()
+    status, why = store.check(key)
+    if before == "no entry":
+        assert status == "missing", why
+    else:  # the old (damaged) entry, or none: never a mixture, never valid without being written
+        assert status == "missing" or (store.path(key) / "final.png").read_bytes() == b"damaged", why
+    assert not os.listdir(store.root / "staging")  # the staging directory is removed on the way out
+    store.write_entry(key, entry_meta(meta), copying_writer(source))  # the next attempt completes it
+    assert store.check(key) == ("valid", "")
+
+
+KILLED_WRITER = r"""
+import json, os, shutil, signal, sys
+import hybridocc.formats.store as store_module
+from hybridocc.formats.store import ENTRY_NAME, Store
+
+source, root, step = sys.argv[1:4]
+meta = json.loads(open(os.path.join(source, ENTRY_NAME)).read())
+
+def die(*args, **kwargs):
+    os.kill(os.getpid(), signal.SIGKILL)
+
+def writer(directory):
+    for number, name in enumerate(sorted(meta["files"])):
+        if step == "writer" and number == 1:
+            die()  # a kill while the entry's files are being written
+        shutil.copy(os.path.join(source, name), os.path.join(directory, name))
+    return {"digests": meta["digests"], "time_s": meta["time_s"]}
+
+if step == "entry.json":
+    store_module.write_json = die
+elif step == "fsync of staging":
+    store_module.fsync_dir = die
+elif step == "rename":
+    store_module.os.rename = die
+elif step == "after the rename":
+    calls = []
+    real = store_module.fsync_dir
+    store_module.fsync_dir = lambda d: die() if calls.append(d) or len(calls) == 2 else real(d)
+store = Store(root)
+store.write_entry(meta["key"], {k: meta[k] for k in ("method", "inputs", "parameters", "task", "worker",
+                                                     "hybridocc_version")}, writer)
+print("not killed")
+"""
+
+
+@pytest.mark.parametrize("step", ["writer", "entry.json", "fsync of staging", "rename", "after the rename"])
+def test_a_kill_at_any_step_of_write_entry_leaves_the_entry_whole_or_absent(tmp_path, prepared, step):
+    """A writer process killed with SIGKILL at each step of publishing an entry: the entry is
+    then valid (killed after the rename) or absent -- lookups never see a half entry -- and the
+    next sweep's clean-up removes the dead process's staging directory."""
+    import signal
+    import subprocess
+    import sys
+
+    source, meta = prepared
+    store = Store(tmp_path / "s", create=True)
+    done = subprocess.run([sys.executable, "-c", KILLED_WRITER, str(source), str(store.root), step],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == -signal.SIGKILL, done.stdout + done.stderr
+    status = assert_whole_or_absent(store, meta["key"])
+    assert status == ("valid" if step == "after the rename" else "missing")
+    store.clean_staging()
+    assert not os.listdir(store.root / "staging")
+    store.write_entry(meta["key"], entry_meta(meta), copying_writer(source))
+    assert store.check(meta["key"]) == ("valid", "")
+
+
+def test_append_index_starts_a_new_line_after_a_line_cut_short(tmp_path, store):
+    copy = Store(tmp_path / "s", create=True)
+    records = list(store.records().values())[:2]
+    copy.append_index(records[:1])
+    index = copy.root / "index.jsonl"
+    index.write_bytes(index.read_bytes()[:-30])  # the first line, cut short without its newline
+    assert copy.index_state()[2] == 1
+    copy.append_index(records[1:])
+    lines = index.read_text().splitlines()
+    assert [json.loads(line)["key"] for line in lines] == [records[1]["key"]]  # rewritten without the cut line
+
+
+def test_an_index_that_is_not_a_file_is_one_line(tmp_path, store):
+    import shutil
+
+    copy = Store(shutil.copytree(store.root, tmp_path / "s"))
+    (copy.root / "index.jsonl").unlink()
+    (copy.root / "index.jsonl").mkdir()
+    for call in (copy.records, lambda: copy.append_index([{"key": "0" * 64}]), copy.rebuild_index,
+                 lambda: copy.lookup(scene="plane", method="export")):
+        with pytest.raises(InputFileError, match=r"store index .*index.jsonl: is a directory, not a file") as info:
+            call()
+        assert "\n" not in str(info.value)

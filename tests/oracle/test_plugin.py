@@ -125,7 +125,33 @@ def test_bad_configurations_fail_the_test_with_a_clear_message(inner, shared_cac
 
 def test_options_are_documented(inner):
     result = inner.runpytest(*PLUGIN, "--help")
-    result.stdout.fnmatch_lines(["*--hybridocc-cache=DIR*", "*--hybridocc-update*", "*--hybridocc-artifacts=DIR*"])
+    result.stdout.fnmatch_lines(["*--hybridocc-cache=DIR*", "*--hybridocc-update*", "*--hybridocc-verify*",
+                                 "*--hybridocc-artifacts=DIR*"])
+
+
+def test_an_edited_cached_reference_is_rendered_again_and_verify_re_renders(inner, tmp_path):
+    """The fixture's cache: an oracle.json edited to 16 lights is not used (rendered again, with
+    a warning); --hybridocc-verify renders again and compares even what passes the checks."""
+    import json
+
+    inner.makepyfile("""
+        def test_lights(hybridocc_reference):
+            assert hybridocc_reference("plane-small").settings.lights == 8
+    """)
+    cache = tmp_path / "cache"
+    inner.runpytest(*PLUGIN, f"--hybridocc-cache={cache}").assert_outcomes(passed=1)
+    (oracle,) = oracle_files(cache)
+    meta = json.loads(oracle.read_text())
+    meta["settings"]["lights"] = 16
+    oracle.write_text(json.dumps(meta))
+    result = inner.runpytest(*PLUGIN, f"--hybridocc-cache={cache}")
+    result.assert_outcomes(passed=1)
+    result.stdout.fnmatch_lines(["*HybridoccWarning: hybridocc reference cache * rendered again, its oracle.json "
+                                 "records other settings than asked: lights 16 (asked 8)*"])
+    stamp = oracle.stat().st_mtime_ns
+    result = inner.runpytest(*PLUGIN, f"--hybridocc-cache={cache}", "--hybridocc-verify")
+    result.assert_outcomes(passed=1)
+    assert oracle.stat().st_mtime_ns != stamp and "HybridoccWarning" not in result.stdout.str()  # same bits
 
 
 def test_the_example_project_passes(inner, shared_cache):

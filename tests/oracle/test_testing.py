@@ -1,8 +1,10 @@
 """hybridocc.testing: assert_matches_reference, configurations, the reference cache."""
+import warnings
+
 import numpy as np
 import pytest
 
-from hybridocc.errors import ParameterError
+from hybridocc.errors import HybridoccWarning, ParameterError
 from hybridocc.io import read_exr
 from hybridocc.testing import CONFIGURATIONS, Reference, ReferenceMismatch, assert_matches_reference, configuration, reference
 
@@ -144,7 +146,22 @@ def test_reference_is_cached_and_updated(cache):
 def test_a_damaged_cache_entry_is_rendered_again(cache):
     ref = reference("plane-small", cache_dir=cache)
     (ref.path / "oracle.json").write_text("{}")
-    assert reference("plane-small", cache_dir=cache)["final"].shape == (48, 64, 3)
+    with pytest.warns(HybridoccWarning, match="rendered again, its oracle.json is unreadable"):
+        assert reference("plane-small", cache_dir=cache)["final"].shape == (48, 64, 3)
+
+
+def test_a_cache_entry_the_index_has_no_record_of_is_rendered_again(cache):
+    from hybridocc.oracle.testing import CACHE_INDEX_DIR
+
+    ref = reference("plane-small", cache_dir=cache)
+    for record in (ref.path.parent / CACHE_INDEX_DIR).glob("*.json"):
+        record.unlink()  # as a cache written before the index existed
+    with pytest.warns(HybridoccWarning, match="the cache's index has no record of it"):
+        again = reference("plane-small", cache_dir=cache)
+    assert again.path == ref.path
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        reference("plane-small", cache_dir=cache)  # recorded now: used without a word
 
 
 @pytest.mark.parametrize("damage", ["flip a byte of an .npy", "truncate a .bin", "delete an .npy"])
@@ -161,6 +178,7 @@ def test_a_cache_entry_with_a_damaged_array_is_rendered_again(cache, damage):
         binary.write_bytes(binary.read_bytes()[:-8])
     else:
         npy.unlink()
-    again = reference("plane-small", cache_dir=cache)
+    with pytest.warns(HybridoccWarning, match="rendered again, a file differs from oracle.json"):
+        again = reference("plane-small", cache_dir=cache)
     assert np.array_equal(again["final"], good)
     again.inputs.verify()  # the cache entry is whole again

@@ -27,7 +27,8 @@ def test_a_folder_moved_with_its_inputs_verifies_from_any_directory(tmp_path, mo
     elsewhere.mkdir()
     monkeypatch.chdir(elsewhere)
     report = verify_manifest(tmp_path / "b" / "run" / "manifest.json")
-    assert report.ok and [name for name, _, _ in report.rows] == list(LAYERS)
+    assert report.ok and [row.name for row in report.rows] == [*LAYERS, "final.png"]
+    assert all(row.recorded == row.stored == row.fresh for row in report.rows[:-1])
 
 
 def test_an_older_manifest_finds_its_input_beside_the_manifest(tmp_path, monkeypatch):

@@ -3,6 +3,7 @@
 The bits of a store must not depend on the number of workers, their kind, their order or on a
 worker dying: every test compares digests with those of a plain in-process render or of
 another sweep."""
+import json
 import os
 import signal
 import subprocess
@@ -16,7 +17,7 @@ import hybridocc as ho
 from hybridocc import sweep
 from hybridocc.cli import main
 from hybridocc.errors import HybridoccError
-from hybridocc.io import buffer_digest
+from hybridocc.io import buffer_digest, file_digest
 from hybridocc.formats.store import ENTRY_NAME, Store
 
 pytest.importorskip("distributed", reason="sweeps need the dist extra (dask, distributed)")
@@ -142,13 +143,14 @@ def test_a_failing_entry_is_retried_once_and_reported_without_stopping_the_other
         return original(entry, directory)
 
     monkeypatch.setattr(sweep.entry, "produce", counting)  # execute_entry calls it
+    monkeypatch.setattr(sweep.cluster, "available_memory", lambda: 8 * 2**30)  # the workers' memory, on any machine
     summary = sweep.run_sweep(spec, tmp_path / "store", workers=2, processes=False)
     plan = sweep.plan(sweep.parse_spec(spec))
     plane, huge, sphere = plan.keys
-    assert calls == {plane: 2, huge: 2, sphere: 1}
+    assert calls == {plane: 2, sphere: 1}  # the entry that cannot fit is not sent to a worker
     assert summary.retried == [plane] and sorted(summary.rendered) == sorted([plane, sphere])
     ((key, parameters, error, attempts),) = summary.failures
-    assert (key, attempts, parameters["width"]) == (huge, 2, 16384)
+    assert (key, attempts, parameters["width"]) == (huge, 0, 16384)
     assert error.startswith("ResourceError: this render needs about") and "\n" not in error
     assert f"FAILED {huge[:16]}" in summary.format() and not summary.ok
     assert sorted(Store(tmp_path / "store").keys()) == sorted([plane, sphere])
@@ -164,14 +166,19 @@ def test_verify_renders_again_and_compares_the_bits(tmp_path, capsys):
     assert "4 of 4 entries match bit for bit" in capsys.readouterr().out
     store = Store(root)
     tampered, damaged = store.keys()[:2]
-    meta_path = store.path(tampered) / ENTRY_NAME
-    text = meta_path.read_text()
     old = store.entry(tampered).digests["triangle_id"]
-    meta_path.write_text(text.replace(old, "0" * 64))  # the recorded bits, not the files
+    # the recorded bits, not the files (in entry.json and manifest.json, as an older build would
+    # have recorded them; the files' SHA-256s recorded again, so the entry stays valid)
+    for name in ("manifest.json", ENTRY_NAME):
+        path = store.path(tampered) / name
+        path.write_text(path.read_text().replace(old, "0" * 64))
+    meta = json.loads((store.path(tampered) / ENTRY_NAME).read_text())
+    meta["files"]["manifest.json"] = file_digest(store.path(tampered) / "manifest.json")
+    (store.path(tampered) / ENTRY_NAME).write_text(json.dumps(meta))
     (store.path(damaged) / "final.png").unlink()
     assert main(["sweep", "--verify", str(root), "--sample", "4", "--threads", "--quiet"]) == 1
     out = capsys.readouterr().out
-    assert f"{tampered[:16]} render  MISMATCH" in out and "1 of 10 buffers differ (triangle_id)" in out
+    assert f"{tampered[:16]} render  MISMATCH" in out and "1 of 10 buffers differ (triangle_id: stored file and fresh render)" in out
     assert f"{damaged[:16]} ?       damaged" in out and "final.png is missing" in out
     assert "2 of 4 entries match bit for bit" in out
     assert sweep.sample_keys(store.keys(), 2) == [store.keys()[0], store.keys()[2]]
@@ -205,7 +212,7 @@ BAD_SPECS = [
     ("[axes]\nscene = ['flag']\nframe = [-1]\n", "frame index"),
     ("[axes]\nlights = [4,\n", "invalid TOML"),
     ("[axes]\nprobe = ['uniform:bright']\n", "the radiance after 'uniform:' must be a number"),
-    ("[fixed]\nshadow_maps = 'all'\n", "shadow_maps applies to method export only"),
+    ("[fixed]\nshadow_maps = 'all'\n[axes]\nlights = [2]\n", "shadow_maps applies to method export only"),
 ]
 
 
@@ -256,4 +263,4 @@ def test_a_store_the_workers_cannot_see_is_refused(tmp_path, monkeypatch):
     monkeypatch.setattr(sweep.cluster, "store_visible", lambda root, store_id: False)  # seen by in-process workers
     with pytest.raises(HybridoccError, match="cannot see the store .* every worker shares, under the same path"):
         sweep.run_sweep({"fixed": TINY, "axes": {"scene": ["plane"]}}, tmp_path / "store", processes=False)
-    assert not Store(tmp_path / "store").keys()
+    assert not (tmp_path / "store").exists()  # the store this run created is removed again
