@@ -21,7 +21,8 @@ from ._validate import (check_bool, check_choice, check_image_size, check_int, c
                         check_seed)
 from ._version import __version__
 from .errors import HybridoccWarning, ParameterError, ResourceError
-from .inputs import apply_overrides, available_memory, resolve_lights, resolve_view, result_repr, stopwatch
+from .inputs import (apply_overrides, available_memory, describe_bytes, resolve_lights, resolve_view, result_repr,
+                     stopwatch)
 from .model.background import probe_background
 from .model.camera import Camera
 from .model.lights import MAX_LIGHTS, Lights
@@ -34,7 +35,7 @@ from .stages.supersample import reduce_buffers, supersample_camera, supersample_
 from .stages.texture import textured_gbuffer
 
 #: bumped whenever any output bit of a given configuration changes (see CHANGELOG.md)
-OUTPUT_FORMAT_VERSION = 5
+OUTPUT_FORMAT_VERSION = 6
 
 #: the buffers of a render, in the order they are written
 LAYERS = ("final", "global", "visibility", "ao", "ao_raw", "depth", "normal", "albedo", "position", "triangle_id")
@@ -192,7 +193,7 @@ def render(scene="default", probe=None, *, settings=None, camera=None, light_lis
     view = supersample_camera(camera, settings.supersample)  # the sample grid; camera when K = 1
     need, have = estimate_memory(settings, scene, view), available_memory()
     if need > 0.8 * have:
-        raise ResourceError(f"this render needs about {need / 2**30:.1f} GiB but only {have / 2**30:.1f} GiB "
+        raise ResourceError(f"this render needs about {describe_bytes(need)} but only {describe_bytes(have)} "
                             "are available; lower the image size, shadow resolution or shadow batch size")
     lap("load")
     probe, lights, inputs["probe"] = resolve_lights(probe, light_list, settings.lights, probe_layout,
