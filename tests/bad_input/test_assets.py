@@ -404,6 +404,23 @@ def test_a_changed_texture_is_named_as_a_texture(tmp_path):
     assert "textures_sha256" not in resolve_scene("sphere")[1]
 
 
+def test_render_verify_names_a_changed_texture_not_the_geometry(tmp_path, capsys):
+    """The issue's case end to end: a render of a textured glTF, its texture file changed, then
+    ``render --verify`` (HEAD: "the scene's geometry differs from the one recorded")."""
+    Image.fromarray(np.full((4, 4, 3), GREEN, np.uint8)).save(tmp_path / "green.png")
+    path = gltf(tmp_path, "t.gltf", {"uri": "green.png"})
+    small = ["--width", "16", "--height", "12", "--lights", "2", "--shadow-res", "16", "--ssao-samples", "2",
+             "--quiet"]
+    assert main(["render", str(path), *small, "--out", str(tmp_path / "run")]) == 0
+    Image.fromarray(np.full((4, 4, 3), RED, np.uint8)).save(tmp_path / "green.png")
+    capsys.readouterr()
+    assert main(["render", "--verify", str(tmp_path / "run" / "manifest.json")]) == 1
+    out = capsys.readouterr()
+    report = out.out + out.err
+    assert "the scene's textures differ from the ones recorded" in report, report
+    assert "geometry differs" not in report, report
+
+
 def test_an_exr_probe_declaring_a_huge_data_window_is_refused_from_its_header(tmp_path):
     """(A guard, already true before: io.exr reads the data window from the header first.)"""
     from hybridocc.io import write_exr_channels
