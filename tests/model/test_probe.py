@@ -374,8 +374,8 @@ def test_missing_and_non_exr_files(tmp_path):
     missing = tmp_path / "nope.exr"
     with pytest.raises(InputFileError, match="nope.exr"):
         load_probe(missing)
-    with pytest.raises(InputFileError, match="not found"):
-        load_probe(tmp_path)                                        # a folder is not a file
+    with pytest.raises(InputFileError, match="is a directory"):
+        load_probe(tmp_path)                                        # a folder is not a file, and says so
     text = tmp_path / "probe.exr"
     text.write_text("this is not an image")
     with pytest.raises(InputFileError, match="not an OpenEXR"):
