@@ -68,18 +68,23 @@ class _Resolver:
         self.base_dir = base_dir
         self._scenes, self._animations, self._probes = {}, {}, {}
 
+    def spec_file(self, text, what, missing):
+        """``text`` as an absolute path against the spec's directory, if it names a regular file;
+        ParameterError ``missing`` where nothing is there; a folder, a FIFO or a device is named
+        as such (a FIFO would hang the loader)."""
+        path = Path(self.base_dir, text)
+        if not path.exists():
+            raise ParameterError(missing)
+        check_input_file(path, what)
+        return os.fspath(path.absolute())
+
     def source(self, text):
         """A built-in name as is; a path made absolute against the spec's directory."""
-
         if text in BUILTIN_SCENES or text in BUILTIN_ANIMATIONS:
             return text
-        path = Path(self.base_dir, text)
-        if path.exists():  # a folder, a FIFO or a device: say what it is (a FIFO would hang the loader)
-            check_input_file(path, "scene file")
-        else:
-            raise ParameterError(f"scene {text!r} is neither a built-in scene ({', '.join(BUILTIN_SCENES)}), a built-in "
-                                 f"animation ({', '.join(BUILTIN_ANIMATIONS)}) nor a mesh file")
-        return os.fspath(path.absolute())
+        return self.spec_file(text, "scene file",
+                              f"scene {text!r} is neither a built-in scene ({', '.join(BUILTIN_SCENES)}), a built-in "
+                              f"animation ({', '.join(BUILTIN_ANIMATIONS)}) nor a mesh file")
 
     def scene(self, source, crease_angle):
         if (source, crease_angle) not in self._scenes:
@@ -94,13 +99,8 @@ class _Resolver:
     def probe_source(self, text, layout):
         if text == "default" or text == "uniform" or text.startswith("uniform:"):
             return text
-        path = Path(self.base_dir, text)
-        if path.exists():  # a folder, a FIFO or a device: say what it is
-            check_input_file(path, "probe file")
-        else:
-            raise ParameterError(f"probe {text!r} is neither 'default', 'uniform[:RADIANCE]' nor a probe file "
-                                 f"({PROBE_FORMATS}) in {self.base_dir}")
-        return os.fspath(path.absolute())
+        return self.spec_file(text, "probe file", f"probe {text!r} is neither 'default', 'uniform[:RADIANCE]' nor a "
+                                                  f"probe file ({PROBE_FORMATS}) in {self.base_dir}")
 
     def probe(self, source, layout):
         if (source, layout) not in self._probes:
