@@ -26,7 +26,7 @@ _EXPORTS = {
                      "iter_render_animation", "load_mesh_sequence", "render_animation"], "animation"),
     **dict.fromkeys(["HybridoccError", "InputFileError", "ParameterError", "ProbeError", "ResourceError",
                      "SceneError", "NonFiniteError", "TruthDependencyError", "DistDependencyError",
-                     "HybridoccWarning"], "errors"),
+                     "HybridoccWarning", "UninformativeReferenceWarning"], "errors"),
     "write_animation": "formats.animation", "load_export": "formats.export", "read_render": "formats.render",
     "write_render": "formats.render", "write_truth": "formats.truth",
     "Camera": "model.camera", "frame_bounds": "model.camera",

@@ -52,3 +52,8 @@ class NonFiniteError(ParameterError):
         super().__init__(message)
         self.counts = counts
         self.positions = positions
+
+
+class UninformativeReferenceWarning(HybridoccWarning):
+    """A comparison's reference layer is constant or nearly so (``Comparison.uninformative``
+    says why): passing it cannot tell a right implementation from a wrong one."""

@@ -1,10 +1,33 @@
 """``hybridocc compare REF CANDIDATE``: the figures of every layer; exit 0 pass, 1 fail, 2 bad input."""
-from ..errors import ParameterError
-from ..io import write_json, write_png
+import os
+import warnings
+
+from ..errors import ParameterError, UninformativeReferenceWarning
+from ..io import read_json, write_json, write_png
 from ..io.atomic import check_output_file
 from ..formats.layers import load_layers
+from ..formats.manifest import MANIFEST_NAME
+from ..formats.store import parse_entry_reference
 from ..oracle.compare import compare
 from ._commands import COMMANDS
+
+
+def _reference_planes(path):
+    """(near, far) of the camera in REF's manifest.json (a directory or store entry), or None."""
+    path = os.fspath(path)
+    if not os.path.exists(path):
+        entry = parse_entry_reference(path)
+        if entry is None:
+            return None
+        store, key, query = entry
+        path = os.fspath(store.lookup(key, **query).path)
+    manifest = os.path.join(path, MANIFEST_NAME)
+    if not (os.path.isdir(path) and os.path.isfile(manifest)):
+        return None
+    camera = read_json(manifest).get("camera")
+    if not isinstance(camera, dict) or "near" not in camera or "far" not in camera:
+        return None
+    return camera["near"], camera["far"]
 
 
 def _output_name(path, layer, several):
@@ -21,7 +44,10 @@ def add_parser(subparsers):
         description="Compare the layers of CANDIDATE with those of REF (each a directory written by hybridocc "
                     "render / export, an EXR file, or a .npy array) and print the figures: max and mean "
                     "absolute error, RMSE, relative RMSE, PSNR, SSIM, max ULP distance, the pixels over the "
-                    "threshold and those failing after the position-tolerant test.  Tolerances default to "
+                    "threshold and those failing after the position-tolerant test, the alignment test (a "
+                    "shifted candidate fails).  Depth is compared in view depth with the near and far planes "
+                    "of REF's manifest.json (or --near-far), else in NDC.  A reference layer that is constant "
+                    "or nearly so gets a warning.  Tolerances default to "
                     "the layer's (docs/oracle.md); the options override them.  Exit status: 0 if every layer "
                     "passes, 1 if any fails, 2 on bad input (missing files or layers, sizes or dtypes that "
                     "differ, NaN or Inf in the candidate unless --nonfinite fail).")
@@ -41,6 +67,14 @@ def add_parser(subparsers):
                         help="a pixel may match one up to D pixels away, checked both ways (default: the layer's)")
     parser.add_argument("--max-failing-fraction", type=float, default=None, metavar="F",
                         help="pass when at most this fraction of pixels fail (default: the layer's)")
+    parser.add_argument("--max-over-threshold-fraction", type=float, default=None, metavar="F",
+                        help="at most this fraction of pixels may be over the threshold before the position "
+                             "tolerance; 1 lifts the cap (default: the layer's)")
+    parser.add_argument("--no-shift-test", action="store_true",
+                        help="skip the alignment test that fails a candidate shifted by whole pixels")
+    parser.add_argument("--near-far", type=float, nargs=2, default=None, metavar=("NEAR", "FAR"),
+                        help="camera planes for comparing depth in view depth (default: REF's manifest.json; "
+                             "without either, depth is compared in NDC)")
     parser.add_argument("--data-range", default=None, metavar="R",
                         help="data range of PSNR and SSIM: a number or pQ, the Q-th percentile of the reference "
                              "minus its minimum (default: reference max - min)")
@@ -88,14 +122,21 @@ def run(args):
         for name in names:
             check_output_file(_output_name(args.diff, name, len(names) > 1), "--diff file")
     samples = settings.get("ssao_samples") if isinstance(settings, dict) else None
+    planes = args.near_far if args.near_far is not None else _reference_planes(args.reference)
     results = []
     for name, reference, candidate in pairs:
         results.append(compare(reference, candidate, layer=name, max_abs=args.max_abs, max_rel=args.max_rel,
                                max_ulp=args.max_ulp, position_tolerance=args.position_tolerance,
                                max_failing_fraction=args.max_failing_fraction, data_range=args.data_range,
-                               ssao_samples=samples, nonfinite=args.nonfinite))
+                               max_over_threshold_fraction=args.max_over_threshold_fraction,
+                               shift_test=False if args.no_shift_test else None, ssao_samples=samples,
+                               near_far=planes, nonfinite=args.nonfinite))
     for result in results:
         print(result.summary())
+    for result in results:
+        if result.uninformative:
+            warnings.warn(f"layer {result.layer!r}: uninformative reference: {result.uninformative}",
+                          UninformativeReferenceWarning)
     if args.diff:
         for result in results:
             write_png(_output_name(args.diff, result.layer, len(results) > 1), result.diff_image())

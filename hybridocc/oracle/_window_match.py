@@ -20,6 +20,8 @@ With a ULP tolerance, step 2 is skipped (a ULP match is not an interval of value
 """
 import numpy as np
 
+from ._alignment import offsets
+
 __all__ = ["window_matches"]
 
 
@@ -48,13 +50,6 @@ def _possible(pixel_ok, fa, fb, threshold, d, backward):
     return keep.all(axis=2) & ~pixel_ok
 
 
-def _offsets(d):
-    """Every offset but (0, 0) of the window, nearest first (Chebyshev, then Manhattan radius),
-    so a pixel displaced by k leaves the search after about (2k + 1)^2 offsets, whatever d."""
-    return sorted(((dy, dx) for dy in range(-d, d + 1) for dx in range(-d, d + 1) if dy or dx),
-                  key=lambda o: (max(abs(o[0]), abs(o[1])), abs(o[0]) + abs(o[1]), o))
-
-
 def window_matches(pixel_ok, fa, fb, threshold, keys, d, element_ok, *, prune=True):
     """``(forward, backward)`` (H, W) bool: the matches of the module docstring.
 
@@ -67,7 +62,7 @@ def window_matches(pixel_ok, fa, fb, threshold, keys, d, element_ok, *, prune=Tr
         matched = pixel_ok.copy()
         todo = _possible(pixel_ok, fa, fb, threshold, d, backward) if prune else ~pixel_ok
         rows, cols = np.nonzero(todo)
-        for dy, dx in _offsets(d):
+        for dy, dx in offsets(d):  # nearest first: a pixel displaced by k leaves after about (2k + 1)^2
             if len(rows) == 0:
                 break
             qr, qc = rows + dy, cols + dx

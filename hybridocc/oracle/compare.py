@@ -19,8 +19,30 @@ Contract (docs/oracle.md, "Comparing"):
   candidate at p.  Both directions are needed: one alone lets a spurious bright pixel in the
   candidate, or a missing thin line, pass.  The threshold always scales with the reference
   value.  d = 0 is the plain per-pixel test.
+* **Alignment test** (on unless ``shift_test=False``), so that the position tolerance forgives
+  raster ties on edges but not a whole image moved by one pixel: with R = max(d, 1), count the
+  pixels over the threshold when the candidate is read at every offset o, ``|o| <= R`` (each
+  axis): ``n(0)`` over the pixels at least 2R from the borders, ``n(o)`` over those at least R
+  from them (:mod:`hybridocc.oracle._alignment`).  The candidate **looks shifted by o** when
+  the smallest ``n(o)``, o != 0, is less than half ``n(0)``: another offset explains it at
+  least twice as well as the identity.  Skipped below 4R + 1 pixels in either direction.
+* **Over-threshold cap** ``max_over_threshold_fraction`` (None: none): at most this fraction of
+  the pixels may be over the threshold *before* the position tolerance, which bounds what it
+  may forgive (a sub-pixel displacement that no single offset explains, such as a scale).
 * The image **passes** when the fraction of failing pixels is at most
-  ``max_failing_fraction`` and the candidate holds no NaN or Inf.
+  ``max_failing_fraction``, the candidate holds no NaN or Inf, it does not look shifted, and
+  the over-threshold fraction is within its cap.
+* **Depth in view depth**: with ``layer="depth"`` and ``near_far=(n, f)`` (the reference
+  camera's planes), both NDC depths d are compared as view depth ``z = n f / (f - d (f - n))``
+  (docs/spec.md; d is taken as at most 1, so z <= f), the threshold is ``max_abs + max_rel z``,
+  and whether a pixel is background (d == 1), beyond the far plane (d > 1) or neither must be
+  the same in both (a second, exact channel of the test).  The figures are then in view-depth
+  units; ULP distances stay those of the NDC values.  Without ``near_far`` the depth layer is
+  compared in NDC with :data:`NDC_DEPTH_TOLERANCE`, and the summary says so.
+* **Uninformative reference**: ``Comparison.uninformative`` is a sentence (None otherwise) when
+  the image holding the reference's most common pixel value everywhere would be over the
+  threshold on fewer than :data:`UNINFORMATIVE_FRACTION` (1 %) of the pixels: such a reference
+  cannot tell a right implementation from a wrong one.
 * **ULP distance** (float16/32/64): the bit patterns are mapped to integers that are ordered
   like the values (sign-magnitude to two's complement), so -0.0 and +0.0 are 0 apart, the
   smallest positive and negative denormals 2 apart, and the largest finite value 1 from Inf.
@@ -51,13 +73,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .._validate import check_int, check_optional_int, check_real
+from .._validate import check_bool, check_int, check_optional_int, check_optional_real, check_real
 from ..errors import NonFiniteError, ParameterError
+from ._alignment import alignment_counts
+from ._view_depth import check_near_far, depth_test_arrays, view_depth
 from ._window_match import window_matches
 from .pictures import heat_map
 
-__all__ = ["Tolerance", "DEFAULT_TOLERANCES", "default_tolerance", "Comparison", "NonFiniteError", "compare",
-           "ulp_distance", "diff_image"]
+__all__ = ["Tolerance", "DEFAULT_TOLERANCES", "NDC_DEPTH_TOLERANCE", "UNINFORMATIVE_FRACTION", "default_tolerance",
+           "Comparison", "NonFiniteError", "compare", "ulp_distance", "view_depth", "diff_image"]
 
 #: SSIM settings of Wang et al. 2004 (scikit-image's recommendation to match the paper)
 SSIM_OPTIONS = dict(gaussian_weights=True, sigma=1.5, use_sample_covariance=False)
@@ -127,6 +151,11 @@ class Tolerance:
         The image passes when at most this fraction of its pixels fail.
     data_range : None, float > 0 or str "pQ"
         Data range for PSNR and SSIM; None = reference max - min.
+    max_over_threshold_fraction : float in [0, 1] or None
+        At most this fraction of the pixels may be over the threshold before the position
+        tolerance; None = no cap.
+    shift_test : bool
+        Run the alignment test (fail a candidate that looks shifted).
     """
 
     max_abs: float = 0.0
@@ -135,6 +164,8 @@ class Tolerance:
     position_tolerance: int = 0
     max_failing_fraction: float = 0.0
     data_range: float | str | None = None
+    max_over_threshold_fraction: float | None = None
+    shift_test: bool = True
 
     def __post_init__(self):
         for name in ("max_abs", "max_rel"):
@@ -145,6 +176,9 @@ class Tolerance:
         object.__setattr__(self, "max_failing_fraction",
                            check_real("max_failing_fraction", self.max_failing_fraction, 0.0, 1.0))
         _parse_data_range(self.data_range)
+        object.__setattr__(self, "max_over_threshold_fraction", check_optional_real(
+            "max_over_threshold_fraction", self.max_over_threshold_fraction, 0.0, 1.0))
+        object.__setattr__(self, "shift_test", check_bool("shift_test", self.shift_test))
 
     def replace(self, **changes):
         """A copy with some fields changed (None values are ignored)."""
@@ -159,23 +193,31 @@ class Tolerance:
             text += f" or <= {self.max_ulp} ULP"
         text += f", position tolerance {self.position_tolerance}"
         text += f", at most {_percent(self.max_failing_fraction)} of pixels failing"
+        if self.max_over_threshold_fraction is not None:
+            text += f" and {_percent(self.max_over_threshold_fraction)} over the threshold"
+        text += ", alignment test" if self.shift_test else ", no alignment test"
         return text
 
 
 #: Per-layer default tolerances for a GPU implementation fed with the exported inputs
 #: (docs/oracle.md, "Default tolerances", says where each number comes from).
+_EDGES = dict(position_tolerance=1, max_failing_fraction=0.001, max_over_threshold_fraction=0.01)
 DEFAULT_TOLERANCES = {
-    "depth": Tolerance(max_abs=5e-4, position_tolerance=1, max_failing_fraction=0.001),
-    "triangle_id": Tolerance(position_tolerance=1, max_failing_fraction=0.001),
-    "normal": Tolerance(max_abs=0.02, position_tolerance=1, max_failing_fraction=0.001),
-    "albedo": Tolerance(max_abs=1e-3, position_tolerance=1, max_failing_fraction=0.001),
-    "position": Tolerance(max_abs=1e-3, max_rel=1e-3, position_tolerance=1, max_failing_fraction=0.001),
-    "visibility": Tolerance(max_abs=0.02, position_tolerance=1, max_failing_fraction=0.001),
-    "global": Tolerance(max_abs=1e-4, max_rel=0.01, position_tolerance=1, max_failing_fraction=0.001),
+    "depth": Tolerance(max_rel=1e-3, **_EDGES),  # view depth: compare(..., near_far=(near, far))
+    "triangle_id": Tolerance(**_EDGES),
+    "normal": Tolerance(max_abs=0.02, **_EDGES),
+    "albedo": Tolerance(max_abs=1e-3, **_EDGES),
+    "position": Tolerance(max_abs=1e-3, max_rel=1e-3, **_EDGES),
+    "visibility": Tolerance(max_abs=0.02, **_EDGES),
+    "global": Tolerance(max_abs=1e-4, max_rel=0.01, **_EDGES),
     "ao_raw": Tolerance(max_abs=2.0 / 16, max_failing_fraction=0.001),
     "ao": Tolerance(max_abs=0.02, max_failing_fraction=0.001),
-    "final": Tolerance(max_abs=1e-4, max_rel=0.02, position_tolerance=1, max_failing_fraction=0.001),
+    "final": Tolerance(max_abs=1e-4, max_rel=0.02, **_EDGES),
 }
+#: the ``depth`` layer's tolerance in NDC, used when compare() is given no ``near_far``
+NDC_DEPTH_TOLERANCE = Tolerance(max_abs=5e-4, **_EDGES)
+#: a reference is uninformative when a constant image is over the threshold on fewer pixels
+UNINFORMATIVE_FRACTION = 0.01
 
 
 def default_tolerance(layer=None, *, ssao_samples=None):
@@ -185,7 +227,9 @@ def default_tolerance(layer=None, *, ssao_samples=None):
     ----------
     layer : str or None
         A name of :data:`hybridocc.pipeline.LAYERS`; None or an unknown name gives the exact
-        test (``Tolerance()``: equal values, -0.0 == +0.0).
+        test (``Tolerance()``: equal values, -0.0 == +0.0, alignment test on).  ``"depth"``
+        gives the view-depth tolerance (:func:`compare` with ``near_far``; without it compare
+        uses :data:`NDC_DEPTH_TOLERANCE`).
     ssao_samples : int, optional, keyword-only
         K of the reference: the ``ao_raw`` threshold is one flipped sample, 2 / K (default K = 16).
     """
@@ -257,7 +301,12 @@ class Comparison:
     each also as a fraction of ``pixels``; ``worst`` = (row, col) of the largest absolute
     error, ``worst_values`` = (reference, candidate) channel values there;
     ``failing_positions`` = the first (row, col) that fail, in row-major order;
-    ``nonfinite`` = {"nan", "inf", "pixels", "positions"}.
+    ``nonfinite`` = {"nan", "inf", "pixels", "positions"}; ``alignment`` = {"radius",
+    "identity", "best_offset", "best", "counts"} of the alignment test (None when it is off or
+    the image too small), ``shifted`` = the (drow, dcol) the candidate looks shifted by, or None;
+    ``over_threshold_capped`` = whether the over-threshold fraction exceeds its cap;
+    ``depth_space`` = "view" or "ndc" for the depth layer (None otherwise), ``near_far`` the
+    planes used; ``uninformative`` = why the reference cannot tell right from wrong, or None.
 
     Arrays (H, W): ``failing_mask``, ``over_threshold_mask``, ``nonfinite_mask`` (bool),
     ``error_ratio`` (float64,
@@ -285,6 +334,12 @@ class Comparison:
     worst_values: tuple | None
     failing_positions: list
     nonfinite: dict
+    alignment: dict | None
+    shifted: tuple | None
+    over_threshold_capped: bool
+    depth_space: str | None
+    near_far: tuple | None
+    uninformative: str | None
     failing_mask: np.ndarray = field(repr=False)
     over_threshold_mask: np.ndarray = field(repr=False)
     nonfinite_mask: np.ndarray = field(repr=False)
@@ -327,6 +382,9 @@ class Comparison:
         if self.failing_positions:
             more = " ..." if self.failing > len(self.failing_positions) else ""
             lines.append(f"  failing pixels: {_positions(self.failing_positions)}{more}")
+        lines.extend(_bound_lines(self))
+        if self.uninformative:
+            lines.append(f"  WARNING: uninformative reference: {self.uninformative}")
         return "\n".join(lines)
 
     def __str__(self):
@@ -347,6 +405,13 @@ class Comparison:
             "max_ulp": self.max_ulp, "worst": None if self.worst is None else list(self.worst),
             "failing_positions": [list(p) for p in self.failing_positions],
             "nonfinite": {**self.nonfinite, "positions": [list(p) for p in self.nonfinite["positions"]]},
+            "alignment": None if self.alignment is None else {
+                **{k: self.alignment[k] for k in ("radius", "identity", "best")},
+                "best_offset": list(self.alignment["best_offset"]),
+                "counts": [[dy, dx, n] for (dy, dx), n in self.alignment["counts"].items()]},
+            "shifted": None if self.shifted is None else list(self.shifted),
+            "over_threshold_capped": self.over_threshold_capped, "depth_space": self.depth_space,
+            "near_far": None if self.near_far is None else list(self.near_far), "uninformative": self.uninformative,
         }
         for name in ("max_abs_error", "mean_abs_error", "rmse", "relative_rmse", "psnr", "ssim", "data_range"):
             value = getattr(self, name)
@@ -356,6 +421,30 @@ class Comparison:
     def diff_image(self):
         """The heat map, (H, W, 3) uint8 (see :func:`diff_image`)."""
         return diff_image(self)
+
+
+def _bound_lines(result):
+    """Summary lines of the alignment test, the over-threshold cap and the depth space."""
+    lines = []
+    al = result.alignment
+    if al is not None:
+        lines.append(f"  alignment: {al['identity']} pixels over the threshold at the identity, {al['best']} at the "
+                     f"best other offset {tuple(al['best_offset'])} (offsets up to {al['radius']})")
+    if result.shifted is not None:
+        lines.append(f"  the candidate looks shifted by {result.shifted} (rows, cols): the position tolerance must "
+                     f"not forgive a shifted image")
+    if result.over_threshold_capped:
+        lines.append(f"  {_percent(result.over_threshold_fraction)} of pixels are over the threshold before the "
+                     f"position tolerance, more than the {_percent(result.tolerance.max_over_threshold_fraction)} "
+                     f"it may forgive")
+    if result.depth_space == "view":
+        near, far = result.near_far
+        lines.append(f"  depth compared in view depth z = n f / (f - d (f - n)), n = {near:.7g}, f = {far:.7g}; "
+                     f"background (d = 1) exactly; errors in view-depth units")
+    elif result.depth_space == "ndc":
+        lines.append("  depth compared in NDC: no near_far given (pass near_far=(near, far) of the reference's "
+                     "camera for the view-depth test)")
+    return lines
 
 
 def _percent(fraction):
@@ -409,9 +498,38 @@ def _nonfinite_report(b3):
     return {"nan": int(nan.sum()), "inf": int(inf.sum()), "pixels": int(pixel.sum()), "positions": positions}, pixel
 
 
+def _test_space(a3, b3, tol, near_far):
+    """(fa, fb, threshold, keys, channels): the arrays the test runs on, float64 (H, W, C'),
+    ULP keys to match, and the channels the figures are taken over."""
+    keys = (_ordered_keys(a3), _ordered_keys(b3)) if a3.dtype.kind == "f" else None
+    if near_far is None:
+        fa, fb = a3.astype(np.float64), b3.astype(np.float64)
+        return fa, fb, tol.max_abs + tol.max_rel * np.abs(fa), keys, slice(None)
+    fa, fb, threshold = depth_test_arrays(a3, b3, tol.max_abs, tol.max_rel, *near_far)
+    if keys is not None:  # ULP distances are those of the NDC values, for both channels
+        keys = tuple(np.concatenate([k, k], axis=2) for k in keys)
+    return fa, fb, threshold, keys, slice(0, 1)
+
+
+def _uninformative(fa, threshold, pixels):
+    """Why the reference cannot tell a right candidate from a wrong one, or None (module docstring)."""
+    flat = fa.reshape(pixels, -1)
+    values, inverse, counts = np.unique(flat, axis=0, return_inverse=True, return_counts=True)
+    mode = values[int(np.argmax(counts))]
+    text = _values(tuple(float(v) for v in mode))
+    if len(values) == 1:
+        return f"it takes the single value {text}: a candidate that outputs {text} everywhere passes, right or wrong"
+    over = int((np.abs(flat - mode) > threshold.reshape(pixels, -1)).any(axis=1).sum())
+    if over >= UNINFORMATIVE_FRACTION * pixels:
+        return None
+    return (f"an image of its most common value {text} would be over the threshold on only {over} of {pixels} "
+            f"pixels ({_percent(over / pixels)}, under {_percent(UNINFORMATIVE_FRACTION)}): a candidate that "
+            f"outputs {text} everywhere could pass")
+
+
 def compare(image_true, image_test, *, layer=None, tolerance=None, max_abs=None, max_rel=None, max_ulp=None,
-            position_tolerance=None, max_failing_fraction=None, data_range=None, ssao_samples=None,
-            nonfinite="error"):
+            position_tolerance=None, max_failing_fraction=None, data_range=None, max_over_threshold_fraction=None,
+            shift_test=None, ssao_samples=None, near_far=None, nonfinite="error"):
     """Compare a candidate image with the reference.
 
     Parameters
@@ -425,10 +543,14 @@ def compare(image_true, image_test, *, layer=None, tolerance=None, max_abs=None,
         (:func:`default_tolerance`) and labels the result.
     tolerance : Tolerance, optional
         Replaces the layer's default; the following keywords then override single fields.
-    max_abs, max_rel, max_ulp, position_tolerance, max_failing_fraction, data_range
+    max_abs, max_rel, max_ulp, position_tolerance, max_failing_fraction, data_range, \
+max_over_threshold_fraction, shift_test
         See :class:`Tolerance`.
     ssao_samples : int, optional
         K of the reference, for the default ``ao_raw`` threshold 2 / K.
+    near_far : (float, float), optional
+        The reference camera's near and far planes, 0 < near < far: with ``layer="depth"``
+        the depths are compared in view depth (module docstring); ignored for other layers.
     nonfinite : {"error", "fail"}
         What a NaN or Inf in the candidate does: raise :class:`NonFiniteError` (default), or
         fail those pixels.
@@ -441,16 +563,24 @@ def compare(image_true, image_test, *, layer=None, tolerance=None, max_abs=None,
     ------
     ParameterError
         Different shapes or dtypes, non-numeric or empty arrays, a non-finite reference, bad
-        tolerance values; NonFiniteError (a ParameterError) for a non-finite candidate when
-        ``nonfinite="error"``.
+        tolerance values or planes; NonFiniteError (a ParameterError) for a non-finite
+        candidate when ``nonfinite="error"``.
     """
     if nonfinite not in ("error", "fail"):
         raise ParameterError(f"nonfinite must be 'error' or 'fail', got {nonfinite!r}")
     if tolerance is not None and not isinstance(tolerance, Tolerance):
         raise ParameterError(f"tolerance must be a hybridocc.oracle.compare.Tolerance, got {type(tolerance).__name__}")
-    base = tolerance if tolerance is not None else default_tolerance(layer, ssao_samples=ssao_samples)
+    planes = None if near_far is None else check_near_far(near_far)
+    depth_space = None if layer != "depth" else ("ndc" if planes is None else "view")
+    if tolerance is not None:
+        base = tolerance
+    elif depth_space == "ndc":
+        base = NDC_DEPTH_TOLERANCE
+    else:
+        base = default_tolerance(layer, ssao_samples=ssao_samples)
     tol = base.replace(max_abs=max_abs, max_rel=max_rel, max_ulp=max_ulp, position_tolerance=position_tolerance,
-                       max_failing_fraction=max_failing_fraction, data_range=data_range)
+                       max_failing_fraction=max_failing_fraction, data_range=data_range,
+                       max_over_threshold_fraction=max_over_threshold_fraction, shift_test=shift_test)
     a, b = _check_pair(image_true, image_test)
     shape = a.shape
     a3 = a.reshape(shape[0], shape[1], -1)
@@ -461,15 +591,13 @@ def compare(image_true, image_test, *, layer=None, tolerance=None, max_abs=None,
         raise NonFiniteError(f"{label} holds {nf['nan']} NaN and {nf['inf']} Inf values in {nf['pixels']} of "
                              f"{shape[0] * shape[1]} pixels, first at (row, col) {_positions(nf['positions'])}",
                              counts={k: nf[k] for k in ("nan", "inf", "pixels")}, positions=nf["positions"])
+    d = tol.position_tolerance
+    if d > max(shape[0], shape[1]) - 1 and d > 0:
+        raise ParameterError(f"position_tolerance {d} reaches beyond the {shape[0]} x {shape[1]} image "
+                             f"(at most {max(shape[0], shape[1]) - 1})")
 
-    fa = a3.astype(np.float64)
-    fb = b3.astype(np.float64)
-    finite = np.isfinite(fb)
-    with np.errstate(invalid="ignore", over="ignore"):
-        err = np.where(finite, np.abs(fb - fa), np.inf)
-    threshold = tol.max_abs + tol.max_rel * np.abs(fa)
-    use_ulp = tol.max_ulp is not None and a.dtype.kind == "f"
-    keys = (_ordered_keys(a3), _ordered_keys(b3)) if a.dtype.kind == "f" else None
+    fa, fb, threshold, keys, channels = _test_space(a3, b3, tol, planes if depth_space == "view" else None)
+    use_ulp = tol.max_ulp is not None and keys is not None
 
     def element_ok(ref, cand, thr, key_ref=None, key_cand=None):
         with np.errstate(invalid="ignore"):
@@ -479,12 +607,7 @@ def compare(image_true, image_test, *, layer=None, tolerance=None, max_abs=None,
         return ok.all(axis=2)
 
     pixel_ok = element_ok(fa, fb, threshold, *(keys or ()))
-    forward = pixel_ok.copy()  # reference pixel p matched by a candidate pixel near p
-    backward = pixel_ok.copy()  # candidate pixel p matched by a reference pixel near p
-    d = tol.position_tolerance
-    if d > max(shape[0], shape[1]) - 1 and d > 0:
-        raise ParameterError(f"position_tolerance {d} reaches beyond the {shape[0]} x {shape[1]} image "
-                             f"(at most {max(shape[0], shape[1]) - 1})")
+    forward = backward = pixel_ok  # reference pixel p matched near p; candidate pixel p matched near p
     if d > 0:
         def rows_ok(ref, cand, thr, key_ref=None, key_cand=None):  # (N, C) rows -> (N,)
             expand = (lambda x: None if x is None else x[:, None, :])
@@ -496,18 +619,30 @@ def compare(image_true, image_test, *, layer=None, tolerance=None, max_abs=None,
     over_mask = ~pixel_ok
     pixels = shape[0] * shape[1]
     failing = int(failing_mask.sum())
-    passed = failing <= tol.max_failing_fraction * pixels and nf["pixels"] == 0
+    over = int(over_mask.sum())
+    alignment = alignment_counts(fa, fb, threshold, max(d, 1), element_ok, keys if use_ulp else None) \
+        if tol.shift_test else None
+    shifted = None
+    if alignment is not None and 2 * alignment["best"] < alignment["identity"]:
+        shifted = alignment["best_offset"]
+    capped = tol.max_over_threshold_fraction is not None and over > tol.max_over_threshold_fraction * pixels
+    passed = failing <= tol.max_failing_fraction * pixels and nf["pixels"] == 0 and shifted is None and not capped
 
+    ga, gb, gthr = fa[..., channels], fb[..., channels], threshold[..., channels]
+    finite = np.isfinite(gb)
+    with np.errstate(invalid="ignore", over="ignore"):
+        err = np.where(finite, np.abs(gb - ga), np.inf)
+        test_err = np.where(np.isfinite(fb), np.abs(fb - fa), np.inf)
     with np.errstate(divide="ignore", invalid="ignore"):
-        ratio = np.where(err == 0, 0.0, err / threshold)
-    ratio = np.where(finite, ratio, np.inf).max(axis=2)
+        ratio = np.where(test_err == 0, 0.0, test_err / threshold)
+    ratio = np.where(np.isfinite(fb), ratio, np.inf).max(axis=2)
 
     finite_err = err[finite]
     if finite_err.size:
         max_abs_error = float(finite_err.max())
         mean_abs_error = float(finite_err.mean())
         rmse = float(np.sqrt(np.mean(finite_err * finite_err)))
-        rms_ref = float(np.sqrt(np.mean(fa[finite] * fa[finite])))
+        rms_ref = float(np.sqrt(np.mean(ga[finite] * ga[finite])))
     else:
         max_abs_error = mean_abs_error = rmse = float("nan")
         rms_ref = 0.0
@@ -517,24 +652,27 @@ def compare(image_true, image_test, *, layer=None, tolerance=None, max_abs=None,
     if (pixel_err >= 0).any():
         r, c = divmod(int(np.argmax(pixel_err)), shape[1])
         worst = (r, c)
-        worst_values = (tuple(float(v) for v in fa[r, c]), tuple(float(v) for v in fb[r, c]))
+        worst_values = (tuple(float(v) for v in ga[r, c]), tuple(float(v) for v in gb[r, c]))
 
-    data_range_value, data_range_rule = _data_range(fa, tol.data_range)
+    data_range_value, data_range_rule = _data_range(ga, tol.data_range)
     psnr = ssim = None
     if nf["pixels"] == 0:
-        psnr, ssim = _psnr_ssim(fa.reshape(shape), fb.reshape(shape), data_range_value)
+        figure_shape = shape if depth_space != "view" else ga.shape[:2]
+        psnr, ssim = _psnr_ssim(ga.reshape(figure_shape), gb.reshape(figure_shape), data_range_value)
     max_ulp_value = None
     if keys is not None:
-        distances = _key_distance(keys[0], keys[1])[finite]
+        distances = _key_distance(keys[0][..., channels], keys[1][..., channels])[finite]
         max_ulp_value = int(distances.max()) if distances.size else None
     positions = [(int(r), int(c)) for r, c in np.argwhere(failing_mask)[:MAX_POSITIONS]]
     return Comparison(
         passed=bool(passed), layer=layer, shape=tuple(int(n) for n in shape), dtype=a.dtype.name, tolerance=tol,
-        pixels=pixels, failing=failing, over_threshold=int(over_mask.sum()), max_abs_error=max_abs_error,
+        pixels=pixels, failing=failing, over_threshold=over, max_abs_error=max_abs_error,
         mean_abs_error=mean_abs_error, rmse=rmse, relative_rmse=relative_rmse, psnr=psnr, ssim=ssim,
         data_range=data_range_value, data_range_rule=data_range_rule, max_ulp=max_ulp_value, worst=worst,
-        worst_values=worst_values, failing_positions=positions, nonfinite=nf, failing_mask=failing_mask,
-        over_threshold_mask=over_mask, nonfinite_mask=nonfinite_pixel, error_ratio=ratio)
+        worst_values=worst_values, failing_positions=positions, nonfinite=nf, alignment=alignment, shifted=shifted,
+        over_threshold_capped=bool(capped), depth_space=depth_space,
+        near_far=planes if depth_space == "view" else None, uninformative=_uninformative(fa, threshold, pixels),
+        failing_mask=failing_mask, over_threshold_mask=over_mask, nonfinite_mask=nonfinite_pixel, error_ratio=ratio)
 
 
 def _psnr_ssim(fa, fb, data_range):

@@ -118,14 +118,17 @@ def test_ulp_distance_counts_the_floats_in_between(x, y):
 # --------------------------------------------------------------- position tolerance
 
 
-def test_a_one_pixel_shift_passes_only_with_the_position_tolerance(sphere):
+def test_a_one_pixel_shift_passes_the_position_tolerance_alone_not_the_default(sphere):
     ref = sphere["albedo"]
     shifted = np.roll(ref, 1, axis=1)
-    assert not compare(ref, shifted, layer="albedo", position_tolerance=0, max_failing_fraction=0)
-    assert compare(ref, shifted, layer="albedo", position_tolerance=1, max_failing_fraction=0)
+    alone = dict(shift_test=False, max_over_threshold_fraction=1.0)  # the dEQP test without its bounds
+    assert not compare(ref, shifted, layer="albedo", position_tolerance=0, max_failing_fraction=0, **alone)
+    assert compare(ref, shifted, layer="albedo", position_tolerance=1, max_failing_fraction=0, **alone)
     twice = np.roll(ref, 2, axis=1)
-    assert not compare(ref, twice, layer="albedo", position_tolerance=1, max_failing_fraction=0)
-    assert compare(ref, twice, layer="albedo", position_tolerance=2, max_failing_fraction=0)
+    assert not compare(ref, twice, layer="albedo", position_tolerance=1, max_failing_fraction=0, **alone)
+    assert compare(ref, twice, layer="albedo", position_tolerance=2, max_failing_fraction=0, **alone)
+    default = compare(ref, shifted, layer="albedo")  # the alignment test names the shift
+    assert not default and default.shifted == (0, 1) and default.failing == 0
 
 
 def test_both_directions_are_checked():
@@ -335,6 +338,39 @@ def test_cli_npy_candidate_and_nonfinite(render_dirs, capsys):
     assert cli([ref, str(render_dirs / "ao_nan.npy"), "--layer", "ao"]) == 2
     assert "1 NaN and 0 Inf values in 1 of 3072 pixels, first at (row, col) (1, 2)" in capsys.readouterr().err
     assert cli([ref, str(render_dirs / "ao_nan.npy"), "--layer", "ao", "--nonfinite", "fail"]) == 1
+
+
+def test_cli_fails_a_shifted_candidate_unless_told_not_to_test_alignment(render_dirs, tmp_path, capsys):
+    from hybridocc.io import read_exr, write_exr
+
+    layers = read_exr(render_dirs / "ref" / "buffers.exr")
+    moved = {k: np.ascontiguousarray(np.concatenate([v[:1], v[:-1]])) for k, v in layers.items()}
+    write_exr(tmp_path / "moved.exr", moved)
+    ref, cand = str(render_dirs / "ref"), str(tmp_path / "moved.exr")
+    assert cli([ref, cand, "--layer", "global"]) == 1
+    assert "looks shifted by (1, 0)" in capsys.readouterr().out
+    assert cli([ref, cand, "--layer", "global", "--no-shift-test", "--max-over-threshold-fraction", "1"]) == 0
+
+
+def test_cli_compares_depth_in_view_depth_with_the_manifests_camera(render_dirs, sphere, tmp_path, capsys):
+    ref = str(render_dirs / "ref")
+    assert cli([ref, ref, "--layer", "depth"]) == 0
+    out = capsys.readouterr().out
+    near, far = sphere.camera.near, sphere.camera.far
+    assert f"view depth z = n f / (f - d (f - n)), n = {near:.7g}, f = {far:.7g}" in out
+    np.save(tmp_path / "depth.npy", sphere["depth"])
+    assert cli([str(tmp_path / "depth.npy"), ref, "--layer", "depth"]) == 0  # no manifest: NDC, said so
+    assert "depth compared in NDC" in capsys.readouterr().out
+    assert cli([str(tmp_path / "depth.npy"), ref, "--layer", "depth", "--near-far", "1", "30"]) == 0
+    assert "n = 1, f = 30" in capsys.readouterr().out
+
+
+def test_cli_warns_of_an_uninformative_reference(render_dirs, tmp_path, capsys):
+    np.save(tmp_path / "ones.npy", np.ones((48, 64), F32))
+    assert cli([str(tmp_path / "ones.npy"), str(tmp_path / "ones.npy"), "--layer", "ao"]) == 0
+    captured = capsys.readouterr()
+    assert "WARNING: uninformative reference: it takes the single value 1" in captured.out
+    assert "hybridocc: warning: layer 'ao': uninformative reference" in captured.err
 
 
 @pytest.mark.parametrize("candidate, extra, message", [
