@@ -38,8 +38,12 @@ def load_inputs(export_dir, *, maps_from=None):
     return inputs
 
 
-def shade_global(inputs):
-    """``(global (H, W, 3), visibility (H, W))`` float32, computed in float32."""
+def shade_global(inputs, *, accumulate=np.float32):
+    """``(global (H, W, 3), visibility (H, W))`` float32, computed in float32.
+
+    ``accumulate`` is the format of the RGB running sum's target, rounded to after each light:
+    ``np.float16`` is the half-float render target of a port that blends the lights into one
+    (a seeded bug: tests/oracle/test_fed.py)."""
     f = np.float32
     position, normal = inputs["output_position"].astype(f), inputs["output_normal"].astype(f)
     covered = inputs["output_triangle_id"] >= 0
@@ -70,7 +74,7 @@ def shade_global(inputs):
             bias = texel[light] * (bias_texels + (half_diagonal + radius) * tan) / depth_range[light]
         stored = maps[light][np.clip(ty, 0, res - 1), np.clip(tx, 0, res - 1)]
         lit = np.where(inside & (xyz[..., 2] - bias > stored), f(0), f(1))
-        rgb += e * (cos * lit)[..., None]
+        rgb = (rgb + e * (cos * lit)[..., None]).astype(accumulate).astype(f)
         weight += y * cos
         visible += y * cos * lit
     image = (inputs["output_albedo"] * rgb / f(np.pi)).astype(np.float32)

@@ -27,6 +27,20 @@ def test_float32_ssao_passes_the_default_tolerance(hybridocc_reference):
     ref.assert_matches(numpy_ssao.filter_ao(ao_raw, inputs, precision=np.float32), layer="ao")
 
 
+def test_float32_stages_fed_with_the_oracle_inputs_pass_the_fed_tolerances(hybridocc_reference):
+    """Each stage fed with the oracle's own inputs (its depth, its ao_raw, its shadow maps) is
+    held to what that stage's arithmetic allows (fed=True, docs/oracle.md "Fed stages"): the
+    same values for SSAO, filter and combination, a float32 error bound for the light loop."""
+    ref = hybridocc_reference("default-ao", shadow_maps="all")
+    inputs = numpy_ssao.load_inputs(ref.path)
+    ref.assert_matches(numpy_ssao.ssao(inputs, precision=np.float32), layer="ao_raw", fed=True)
+    ref.assert_matches(numpy_ssao.filter_ao(ref["ao_raw"], inputs, precision=np.float32), layer="ao", fed=True)
+    image, visibility = numpy_global.shade_global(numpy_global.load_inputs(ref.path))
+    ref.assert_matches(visibility, layer="visibility", fed=True)
+    ref.assert_matches(image, layer="global", fed=True)
+    ref.assert_matches(ref["global"] * ref["ao"][..., None], layer="final", fed=True)
+
+
 def test_float32_global_pass_with_our_own_shadow_maps(hybridocc_reference):
     """Our shadow maps come from a rasterizer that owns the bottom and right edges (hybridocc draws
     such maps with fill_rule="bottom-right", standing in for the GPU's).  Texels on shared edges

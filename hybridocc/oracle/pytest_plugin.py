@@ -6,7 +6,8 @@ Contract (docs/oracle.md, "pytest plugin"):
   ``hybridocc_reference("sphere-small", seed=3)``, ``hybridocc_reference(RenderSettings(...),
   scene="plane")`` or ``hybridocc_reference(scene="bunny.glb", width=64, ...)`` returns a
   :class:`hybridocc.testing.Reference` (``ref["ao"]``, ``ref.inputs``, ``ref.path``,
-  ``ref.assert_matches(candidate, layer=...)``), rendered and exported on first use and cached
+  ``ref.assert_matches(candidate, layer=...)``; ``fed=True`` for a stage fed with the
+  reference's own inputs, :mod:`hybridocc.oracle.fed`), rendered and exported on first use and cached
   under the cache directory, keyed by the configuration and ``OUTPUT_FORMAT_VERSION``
   (:func:`hybridocc.testing.reference`).  ``hybridocc_reference(store=STORE, key=KEY)`` or
   ``hybridocc_reference(store=STORE, scene="default", lights=128)`` returns an entry of a sweep

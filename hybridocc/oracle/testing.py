@@ -9,8 +9,15 @@ Contract (docs/oracle.md, "Testing"):
   ``<name>.result.png``, ``<name>.reference.png``, ``<name>.diff.png`` (previews and heat map)
   and ``<name>.exr`` (the lossless ``result``, ``reference`` and ``error`` layers; ``.npz``
   for dtypes EXR cannot hold) into ``artifacts_dir`` and raises :class:`ReferenceMismatch`, an
-  AssertionError whose message holds the figures and those paths.
-* Named configurations (:data:`CONFIGURATIONS`) and :func:`reference`: the export
+  AssertionError whose message holds the figures and those paths.  ``fed=True`` compares with
+  the fed-stage tolerance instead (:func:`hybridocc.oracle.fed.fed_tolerance`: the stage was fed
+  with the reference's own inputs), ``depth`` is compared in view depth with the reference
+  camera's near and far planes, and a reference layer that cannot tell a right candidate from a
+  wrong one (``Comparison.uninformative``) gives an
+  :class:`~hybridocc.errors.UninformativeReferenceWarning` that names the layer and why (and,
+  for a layer trivial by design in a named configuration, the configuration's reason).
+* Named configurations (:data:`CONFIGURATIONS`, each with a ``description`` and, where a layer
+  is trivial by design, a ``trivial`` entry saying why) and :func:`reference`: the export
   (:func:`hybridocc.formats.export.export`) of a configuration, rendered on demand and cached under
   ``cache_dir/v<OUTPUT_FORMAT_VERSION>/<name>-<key>``, where the key is the SHA-256 of the
   configuration (scene, probe -- by content for files and arrays --, settings except the
@@ -38,7 +45,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import pipeline
-from ..errors import HybridoccError, HybridoccWarning, ParameterError
+from ..errors import HybridoccError, HybridoccWarning, ParameterError, UninformativeReferenceWarning
 from ..formats.export import Export, export, load_export
 from ..formats.store import Store, canonical_json
 from ..io import atomic_output_dir, buffer_digest, file_digest, read_json, write_exr, write_json, write_png
@@ -47,6 +54,7 @@ from ..model.scene import Scene
 from ..pipeline import RenderSettings
 from ..scenes import BUILTIN_SCENES
 from .compare import compare
+from .fed import fed_tolerance_of
 from .pictures import layer_preview
 
 __all__ = ["CONFIGURATIONS", "Configuration", "configuration", "Reference", "reference", "ReferenceMismatch",
@@ -55,18 +63,38 @@ __all__ = ["CONFIGURATIONS", "Configuration", "configuration", "Reference", "ref
 
 SMALL = dict(width=64, height=48, lights=8, shadow_resolution=64, ssao_samples=8)
 
-#: named configurations: scene, probe (None = built-in) and RenderSettings overrides
+#: named configurations: scene, probe (None = built-in), RenderSettings overrides, a description
+#: and, for a layer that is trivial by design, why (the warning of an uninformative comparison
+#: quotes it).  The SSAO radius of the small ones is 1.0 (the default, 3 % of the scene's
+#: diagonal, is about a pixel at 64 x 48, where ao is exactly 1 everywhere and tests nothing).
 CONFIGURATIONS = {
-    "default-small": {"scene": "default", "settings": SMALL},
+    "default-small": {"scene": "default", "settings": dict(SMALL, ssao_radius=1.0),
+                      "description": "the default scene at 64 x 48: shadows, AO in its creases, pits and contacts"},
     # the default scene with a large SSAO radius, so that ao_raw and ao are far from all ones
     "default-ao": {"scene": "default", "settings": dict(SMALL, width=96, height=72, ssao_samples=16,
-                                                        ssao_radius=1.0)},
+                                                        ssao_radius=1.0),
+                   "description": "the default scene at 96 x 72, K = 16: non-trivial AO at a small size"},
     # enough lights and shadow-map texels for shadow edges to matter
     "default-shadows": {"scene": "default", "settings": dict(width=160, height=120, lights=32,
-                                                             shadow_resolution=256, ssao_samples=16)},
-    "sphere-small": {"scene": "sphere", "settings": SMALL},
-    "plane-small": {"scene": "plane", "settings": SMALL},
-    "default": {"scene": "default", "settings": {}},
+                                                             shadow_resolution=256, ssao_samples=16, ssao_radius=1.0),
+                        "description": "the default scene at 160 x 120, 32 lights, 256² maps: shadow edges"},
+    # the sphere floats 0.5 above the ground: a sample reaches it from the ground only if it is
+    # longer than that gap, and the samples' mean length is 0.4 radius (docs/ssao.md, section 3)
+    "sphere-small": {"scene": "sphere", "settings": dict(SMALL, ssao_radius=1.25),
+                     "description": "a sphere above the ground: its shadow, and AO in a patch of ground below it",
+                     "trivial": {"ao_raw": "sphere-small is the shadow scene by design: a convex sphere above a plane "
+                                           "leaves ao_raw at 1 except a patch under the sphere (docs/ssao.md, "
+                                           "section 6); test ao_raw on default-ao or default-small"}},
+    "plane-small": {"scene": "plane", "settings": SMALL,
+                    "description": "an unoccluded plane: no shadow and no occlusion, by design",
+                    "trivial": {layer: "plane-small is an unoccluded plane by design (nothing shadows or occludes "
+                                       "it); test this layer on default-ao or default-small"
+                                for layer in ("ao", "ao_raw", "visibility")}},
+    "default": {"scene": "default", "settings": {},
+                "description": "the default scene at the RenderSettings defaults (640 x 480, 128 lights)",
+                "trivial": {"ao_raw": "default keeps the RenderSettings defaults, whose SSAO radius (3 % of the "
+                                      "scene's diagonal) leaves ao_raw at 1 on all but about 0.6 % of the pixels; "
+                                      "test ao_raw on default-ao or default-shadows"}},
 }
 
 
@@ -327,10 +355,11 @@ class Reference:
         except KeyError:
             raise ParameterError(f"the reference has no layer {layer!r} (it has: {', '.join(self.buffers)})") from None
 
-    def assert_matches(self, candidate, *, layer, name=None, **tolerance):
-        """:func:`assert_matches_reference` of ``candidate`` against this reference's ``layer``."""
-        return assert_matches_reference(candidate, self, layer=layer, artifacts_dir=self.artifacts_dir, name=name,
-                                        **tolerance)
+    def assert_matches(self, candidate, *, layer, name=None, fed=False, **tolerance):
+        """:func:`assert_matches_reference` of ``candidate`` against this reference's ``layer``
+        (``fed=True``: the stage was fed with this reference's inputs, :mod:`hybridocc.oracle.fed`)."""
+        return _matches(candidate, self, layer, self.artifacts_dir, name, tolerance.pop("tolerance", None), fed,
+                        tolerance, stacklevel=4)
 
 
 # --------------------------------------------------------------------------------------------
@@ -356,6 +385,34 @@ def _layer_of(source, layer, what):
 def _ssao_samples(source):
     settings = getattr(source, "settings", None)
     return getattr(settings, "ssao_samples", None)
+
+
+def _near_far(source):
+    """The reference camera's (near, far), for the view-depth test of ``depth``; None if unknown."""
+    for holder in (getattr(source, "inputs", None), source):
+        camera = getattr(holder, "camera", None) if holder is not None and not isinstance(holder, dict) else None
+        if camera is not None and hasattr(camera, "near"):
+            return float(camera.near), float(camera.far)
+    return None
+
+
+def _why_trivial(source, layer):
+    """A named configuration's reason why ``layer`` is trivial by design, or None."""
+    config = getattr(source, "configuration", None)
+    entry = CONFIGURATIONS.get(getattr(config, "name", None), {})
+    return entry.get("trivial", {}).get(layer)
+
+
+def _warn_uninformative(comparison, source, layer, stacklevel):
+    why = getattr(comparison, "uninformative", None)
+    if not why:
+        return
+    text = f"hybridocc reference layer {layer!r} is uninformative: {why}; this comparison cannot tell a right " \
+           f"implementation from a wrong one"
+    design = _why_trivial(source, layer)
+    if design:
+        text += f" ({design})"
+    warnings.warn(text, UninformativeReferenceWarning, stacklevel=stacklevel)
 
 
 def default_artifacts_dir():
@@ -389,7 +446,7 @@ def write_artifacts(comparison, candidate, reference, directory, name):
     return files
 
 
-def assert_matches_reference(candidate, reference, *, layer, artifacts_dir=None, name=None, tolerance=None,
+def assert_matches_reference(candidate, reference, *, layer, artifacts_dir=None, name=None, tolerance=None, fed=False,
                              **tolerance_overrides):
     """Assert that ``candidate`` matches ``reference`` on ``layer``; write images if it does not.
 
@@ -398,7 +455,9 @@ def assert_matches_reference(candidate, reference, *, layer, artifacts_dir=None,
     candidate : numpy.ndarray (H, W) or (H, W, C), or a mapping / RenderResult holding ``layer``
         The implementation under test's buffer.
     reference : numpy.ndarray, mapping, RenderResult, :class:`Reference` or Export
-        hybridocc's buffer; a Reference also supplies K for the ``ao_raw`` tolerance.
+        hybridocc's buffer; a Reference, Export or RenderResult also supplies K for the
+        ``ao_raw`` tolerance, the camera's near and far planes for the view-depth test of
+        ``depth``, and the parameters of the fed tolerances.
     layer : str, keyword-only
         Layer name (picks the default tolerance, labels the files).
     artifacts_dir : str or os.PathLike, optional
@@ -408,23 +467,46 @@ def assert_matches_reference(candidate, reference, *, layer, artifacts_dir=None,
         File name stem; default the layer name.
     tolerance : Tolerance, optional; ``tolerance_overrides`` (max_abs=..., position_tolerance=...,
         ...) override single fields, as for :func:`hybridocc.oracle.compare.compare`.
+    fed : bool, keyword-only
+        The candidate's stage was fed with the reference's own inputs (docs/oracle.md,
+        "Fed stages"): compare with :func:`hybridocc.oracle.fed.fed_tolerance` of the layer
+        (exact for ``final``, ``ao`` and the values of ``ao_raw``; a float32 bound for the light
+        loop and ``position``) instead of the whole-frame default.  Not with ``tolerance``.
 
     Returns
     -------
     Comparison
-        When the candidate passes.
+        When the candidate passes.  A reference layer that cannot tell right from wrong
+        (``Comparison.uninformative``) gives an UninformativeReferenceWarning, pass or fail.
 
     Raises
     ------
     ReferenceMismatch (AssertionError)
         When it fails: the message gives the figures and the paths written.
     ParameterError
-        Bad input: shapes or dtypes that differ, a missing layer, a non-finite reference.
+        Bad input: shapes or dtypes that differ, a missing layer, a non-finite reference,
+        ``fed=True`` with ``tolerance`` or with a reference that has no camera and lights.
     """
+    return _matches(candidate, reference, layer, artifacts_dir, name, tolerance, fed, tolerance_overrides,
+                    stacklevel=4)
+
+
+def _matches(candidate, reference, layer, artifacts_dir, name, tolerance, fed, tolerance_overrides, *, stacklevel):
+    """:func:`assert_matches_reference`; ``stacklevel`` points the warning at the user's call."""
     cand = _layer_of(candidate, layer, "candidate")
     ref = _layer_of(reference, layer, "reference")
-    tolerance_overrides.setdefault("ssao_samples", _ssao_samples(reference))
+    if not isinstance(fed, bool):
+        raise ParameterError(f"fed must be True or False, got {fed!r}")
+    if fed:
+        if tolerance is not None:
+            raise ParameterError("give fed=True or a tolerance, not both (keywords such as max_abs= adjust either)")
+        tolerance = fed_tolerance_of(reference, layer)
+    else:
+        tolerance_overrides.setdefault("ssao_samples", _ssao_samples(reference))
+    if layer == "depth":
+        tolerance_overrides.setdefault("near_far", _near_far(reference))
     comparison = compare(ref, cand, layer=layer, tolerance=tolerance, nonfinite="fail", **tolerance_overrides)
+    _warn_uninformative(comparison, reference, layer, stacklevel)
     if comparison:
         return comparison
     directory = Path(artifacts_dir) if artifacts_dir is not None else default_artifacts_dir()
@@ -432,6 +514,7 @@ def assert_matches_reference(candidate, reference, *, layer, artifacts_dir=None,
     if not _NAME.fullmatch(stem):
         raise ParameterError(f"artifact name must match [A-Za-z0-9_.-]{{1,64}}, got {stem!r}")
     files = write_artifacts(comparison, cand, ref, directory, stem)
-    message = (f"candidate does not match the hybridocc reference\n{comparison.summary()}\n"
+    label = "the fed-stage tolerance of " if fed else ""
+    message = (f"candidate does not match {label}the hybridocc reference\n{comparison.summary()}\n"
                f"  artifacts in {directory}: " + ", ".join(p.name for p in files.values()))
     raise ReferenceMismatch(message, comparison=comparison, artifacts=files)

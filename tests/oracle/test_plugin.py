@@ -123,6 +123,18 @@ def test_bad_configurations_fail_the_test_with_a_clear_message(inner, shared_cac
     result.stdout.fnmatch_lines(["*ParameterError: unknown hybridocc configuration 'defualt-small'; named ones:*"])
 
 
+def test_an_uninformative_comparison_warns_in_the_report(inner, shared_cache):
+    inner.makepyfile("""
+        def test_plane_ao(hybridocc_reference):
+            ref = hybridocc_reference("plane-small")
+            ref.assert_matches(ref["ao"], layer="ao")
+    """)
+    result = inner.runpytest(*PLUGIN, f"--hybridocc-cache={shared_cache}")
+    result.assert_outcomes(passed=1, warnings=1)
+    result.stdout.fnmatch_lines(["*UninformativeReferenceWarning: hybridocc reference layer 'ao' is uninformative: it "
+                                 "takes the single value 1*(plane-small is an unoccluded plane by design*"])
+
+
 def test_options_are_documented(inner):
     result = inner.runpytest(*PLUGIN, "--help")
     result.stdout.fnmatch_lines(["*--hybridocc-cache=DIR*", "*--hybridocc-update*", "*--hybridocc-verify*",
@@ -158,7 +170,7 @@ def test_the_example_project_passes(inner, shared_cache):
     for file in EXAMPLE.glob("*.py"):
         shutil.copy(file, inner.path / file.name)
     result = inner.runpytest(*PLUGIN, f"--hybridocc-cache={shared_cache}", "-rP")
-    result.assert_outcomes(passed=3)
+    result.assert_outcomes(passed=4)
     # the global-pass test prints its summary: some pixel over the threshold (a number >= 1, so
     # that this does not also match "0 pixels"), none failing after the position tolerance
     import re

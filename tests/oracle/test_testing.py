@@ -48,10 +48,14 @@ def test_a_failing_candidate_raises_with_figures_and_artifact_paths(sphere, tmp_
 
 def test_overrides_and_mappings(sphere, tmp_path):
     shifted = {"final": np.roll(sphere["final"], 1, axis=0)}
-    assert_matches_reference(shifted, sphere.buffers, layer="final", max_failing_fraction=0)  # position tolerance 1
+    with pytest.raises(ReferenceMismatch):  # a whole image one row down is not a raster tie (compare's alignment test)
+        assert_matches_reference(shifted, sphere.buffers, layer="final", artifacts_dir=tmp_path)
+    # with the alignment test and the over-threshold cap off, the position tolerance forgives it
+    assert_matches_reference(shifted, sphere.buffers, layer="final", max_failing_fraction=0, shift_test=False,
+                             max_over_threshold_fraction=1)
     with pytest.raises(ReferenceMismatch):
         assert_matches_reference(shifted, sphere, layer="final", position_tolerance=0, max_failing_fraction=0,
-                                 artifacts_dir=tmp_path)
+                                 shift_test=False, max_over_threshold_fraction=1, artifacts_dir=tmp_path)
 
 
 def test_ao_raw_tolerance_follows_the_references_sample_count(sphere, tmp_path):
@@ -182,3 +186,75 @@ def test_a_cache_entry_with_a_damaged_array_is_rendered_again(cache, damage):
         again = reference("plane-small", cache_dir=cache)
     assert np.array_equal(again["final"], good)
     again.inputs.verify()  # the cache entry is whole again
+
+
+# ------------------------------------------------------------------- informative presets
+
+#: a constant candidate must be over the default threshold on 10 x the 0.1 % the defaults allow to fail
+INFORMATIVE_SHARE = 0.01
+
+
+def _constant_candidate_share(ref, layer):
+    """Share of the pixels where the image holding ``layer``'s most common value everywhere is over
+    the layer's default threshold (depth in view depth, docs/oracle.md): what a constant
+    candidate -- an SSAO returning ones, a light loop that never shadows -- would fail by."""
+    from hybridocc.oracle.compare import default_tolerance
+
+    image = ref[layer]
+    flat = image.reshape(image.shape[0] * image.shape[1], -1).astype(np.float64)
+    values, counts = np.unique(flat, axis=0, return_counts=True)
+    mode = values[np.argmax(counts)]
+    tol = default_tolerance(layer, ssao_samples=ref.settings.ssao_samples)
+    if layer == "depth":
+        n, f = ref.inputs.camera.near, ref.inputs.camera.far
+        flat, mode = (n * f / (f - np.minimum(x, 1) * (f - n)) for x in (flat, mode))
+    return float((np.abs(flat - mode) > tol.max_abs + tol.max_rel * np.abs(flat)).any(axis=1).mean())
+
+
+def _uninformative_layers(ref):
+    return {layer for layer in ref.buffers if _constant_candidate_share(ref, layer) < INFORMATIVE_SHARE}
+
+
+@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.slow) if n == "default" else n
+                                  for n in CONFIGURATIONS])
+def test_every_preset_exercises_every_layer_it_does_not_declare_trivial(name, cache):
+    """AO below 1, shadows, ids and silhouettes on enough pixels that a constant candidate fails
+    every layer's default check by ten times its allowance; a layer trivial by design (the
+    unoccluded plane) is declared, with its reason, in CONFIGURATIONS."""
+    ref = reference(name, cache_dir=cache)
+    declared = set(CONFIGURATIONS[name].get("trivial", {}))
+    assert _uninformative_layers(ref) == declared, {n: _constant_candidate_share(ref, n) for n in ref.buffers}
+    covered = (ref["triangle_id"] >= 0).mean()
+    assert INFORMATIVE_SHARE < covered < 1 - INFORMATIVE_SHARE  # silhouettes against the background
+    assert CONFIGURATIONS[name]["description"]
+
+
+def test_the_former_default_small_tested_nothing_in_ao(cache):
+    """default-small before issue 26: the SSAO radius 3 % of the diagonal, about a pixel at 64 x 48."""
+    ref = reference("default-small", cache_dir=cache, ssao_radius=None)
+    assert np.all(ref["ao"] == 1) and {"ao", "ao_raw"} <= _uninformative_layers(ref)
+
+
+def test_an_uninformative_comparison_warns_and_says_why(cache, sphere):
+    from hybridocc.errors import UninformativeReferenceWarning
+
+    plane = reference("plane-small", cache_dir=cache)
+    with pytest.warns(UninformativeReferenceWarning, match=r"reference layer 'ao' is uninformative: it takes the "
+                      r"single value 1.*cannot tell a right implementation from a wrong one \(plane-small is an "
+                      r"unoccluded plane by design") as record:
+        plane.assert_matches(np.ones_like(plane["ao"]), layer="ao")
+    with pytest.warns(UninformativeReferenceWarning, match="reference layer 'visibility'") as direct:
+        assert_matches_reference(plane["visibility"], plane, layer="visibility")
+    assert record[0].filename == direct[0].filename == __file__  # pointed at the test's own line
+    small = reference("default-small", cache_dir=cache)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        small.assert_matches(small["ao"], layer="ao")
+        sphere.assert_matches(sphere["visibility"], layer="visibility")
+
+
+def test_depth_is_compared_in_view_depth_with_the_references_planes(sphere):
+    camera = sphere.inputs.camera
+    result = sphere.assert_matches(sphere["depth"], layer="depth")
+    assert result.near_far is not None and tuple(result.near_far) == (camera.near, camera.far), result.near_far
+    assert assert_matches_reference(sphere["depth"], sphere["depth"], layer="depth").near_far is None  # no camera
