@@ -47,7 +47,13 @@ def _cv2():
     except ImportError as exc:  # pragma: no cover - a declared dependency
         raise InputFileError("reading .hdr / .pfm probes needs opencv-python-headless "
                              "(pip install opencv-python-headless)") from exc
-    cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_SILENT)  # silent: a bad file is reported by the one-line error below, not by OpenCV's log
+    # silent: a bad file is reported by our one-line error, not by OpenCV's log.  opencv 5 has
+    # cv2.utils.logging (and no cv2.setLogLevel); 4.x has only cv2.setLogLevel (0 = silent)
+    logging = getattr(cv2.utils, "logging", None)
+    if logging is not None:
+        logging.setLogLevel(logging.LOG_LEVEL_SILENT)
+    else:
+        cv2.setLogLevel(0)
     return cv2
 
 
