@@ -35,7 +35,7 @@ from .stages.supersample import reduce_buffers, supersample_camera, supersample_
 from .stages.texture import textured_gbuffer
 
 #: bumped whenever any output bit of a given configuration changes (see CHANGELOG.md)
-OUTPUT_FORMAT_VERSION = 6
+OUTPUT_FORMAT_VERSION = 7
 
 #: the buffers of a render, in the order they are written
 LAYERS = ("final", "global", "visibility", "ao", "ao_raw", "depth", "normal", "albedo", "position", "triangle_id")

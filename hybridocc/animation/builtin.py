@@ -13,15 +13,16 @@ default probe, looping with period :data:`PERIOD_S` = 2 s (frame ``k`` at ``t = 
   section that bends back and forth, twists and pulses along its length; a ring orbiting it;
   a static box.
 
-Geometry comes from numpy and ``trimesh.creation`` primitives; every pose is computed in
+Geometry comes from numpy and hybridocc's own primitives (:mod:`hybridocc.scenes.primitives`,
+no trimesh); every pose is computed in
 float64 and rounded to float32 once, in the Scene.  Trigonometry goes through Python's
 ``math`` (libm, :mod:`hybridocc._setup_math`), never NumPy's SIMD kernels, like every other
 set-up value (docs/reproducibility.md): per-vertex ``sin``/``cos`` tables are built once
 when the animation is made, and each frame combines them with a few ``math.sin`` /
 ``math.cos`` of the time (and per-ring values of the tube) by angle addition, using only
-``+ - * /`` and ``sqrt`` per vertex.  So a pose depends on libm only.  The residual risk is
-the one of the static built-in scenes: the rest geometry of the trimesh primitives (ball,
-torus, box, pole, ring) uses NumPy's trigonometry.
+``+ - * /`` and ``sqrt`` per vertex.  So a pose depends on libm only, and so does the rest
+geometry of the primitives (ball, torus, box, pole, ring), like that of the static built-in
+scenes.
 """
 import math
 import os
@@ -32,6 +33,7 @@ from .. import _setup_math as smath
 from ..errors import InputFileError, ParameterError
 from ..model.scene import Scene
 from ..scenes.build import grid
+from ..scenes.primitives import box, cylinder, icosphere, torus, transformed, translated
 from .model import DEFAULT_FPS, AnimatedObject, Animation, ObjectAnimation, compose, rotation_matrix, translation_matrix
 from .sequences import GLOB_MAGIC, load_mesh_sequence
 
@@ -47,12 +49,9 @@ def _static(mesh, albedo, name, *, crease_degrees=None):
 
 
 def _upright_cylinder(radius, height, sections, centre):
-    import trimesh  # lazy: a render or verify that needs no animation needs no trimesh (docs/architecture.md)
-
-    mesh = trimesh.creation.cylinder(radius=radius, height=height, sections=sections)
-    mesh.apply_transform(rotation_matrix((1.0, 0.0, 0.0), -0.5 * math.pi))  # Z -> Y
-    mesh.apply_translation(centre)
-    return mesh
+    mesh = transformed(cylinder(radius=radius, height=height, sections=sections),
+                       rotation_matrix((1.0, 0.0, 0.0), -0.5 * math.pi))  # Z -> Y
+    return translated(mesh, centre)
 
 
 # --------------------------------------------------------------------------- flag
@@ -108,8 +107,6 @@ def flag_animation(*, fps=DEFAULT_FPS, pole=(-0.9, -1.2), fly_length=1.9, height
     ObjectAnimation
         Unbounded, ``period_s`` = 2.
     """
-    import trimesh  # lazy: a render or verify that needs no animation needs no trimesh (docs/architecture.md)
-
     px, pz = pole
     pole_radius = 0.045
     faces, u, w, pane = banner_mesh()
@@ -164,11 +161,11 @@ def flag_animation(*, fps=DEFAULT_FPS, pole=(-0.9, -1.2), fly_length=1.9, height
         _static(_upright_cylinder(pole_radius, 2.8, 32, (px, 1.4, pz)), (0.55, 0.50, 0.45), "pole",
                 crease_degrees=30),
         AnimatedObject(rest, faces, (0.85, 0.18, 0.15), deform=banner, name="banner"),
-        AnimatedObject.from_trimesh(trimesh.creation.icosphere(subdivisions=4, radius=ball_radius),
+        AnimatedObject.from_trimesh(icosphere(subdivisions=4, radius=ball_radius),
                                     (0.95, 0.75, 0.20), deform=ball_deform, motion=ball_motion, name="ball"),
-        AnimatedObject.from_trimesh(trimesh.creation.torus(0.5, 0.14, major_sections=96, minor_sections=32),
+        AnimatedObject.from_trimesh(torus(0.5, 0.14, major_sections=96, minor_sections=32),
                                     (0.25, 0.45, 0.80), motion=torus_motion, name="torus"),
-        AnimatedObject.from_trimesh(trimesh.creation.box((0.55, 0.55, 0.55)), (0.75, 0.75, 0.72),
+        AnimatedObject.from_trimesh(box((0.55, 0.55, 0.55)), (0.75, 0.75, 0.72),
                                     crease_degrees=30, motion=box_motion, name="box"),
     ]
     return ObjectAnimation(objects, name="flag", fps=fps, period_s=PERIOD_S)
@@ -205,8 +202,6 @@ def tube_animation(*, fps=DEFAULT_FPS, length=2.4, semi_axes=(0.30, 0.16)):
     ObjectAnimation
         Unbounded, ``period_s`` = 2.
     """
-    import trimesh  # lazy: a render or verify that needs no animation needs no trimesh (docs/architecture.md)
-
     faces, s, phi = tube_mesh()
     sa, sb = semi_axes
     psi = 0.6
@@ -252,10 +247,9 @@ def tube_animation(*, fps=DEFAULT_FPS, length=2.4, semi_axes=(0.30, 0.16)):
     objects = [
         _static(grid(80, 80, 4.4, 4.4), GROUND_ALBEDO, "ground"),
         AnimatedObject(rest, faces, (0.30, 0.70, 0.45), deform=lambda t, v: pose(t), name="tube"),
-        AnimatedObject.from_trimesh(trimesh.creation.torus(0.32, 0.07, major_sections=64, minor_sections=16),
+        AnimatedObject.from_trimesh(torus(0.32, 0.07, major_sections=64, minor_sections=16),
                                     (0.85, 0.55, 0.25), motion=ring_motion, name="ring"),
-        _static(trimesh.creation.box((0.6, 0.6, 0.6), transform=translation_matrix((-1.3, 0.3, 1.0))),
-                (0.75, 0.75, 0.72), "box", crease_degrees=30),
+        _static(translated(box((0.6, 0.6, 0.6)), (-1.3, 0.3, 1.0)), (0.75, 0.75, 0.72), "box", crease_degrees=30),
     ]
     return ObjectAnimation(objects, name="tube", fps=fps, period_s=PERIOD_S)
 

@@ -1,13 +1,13 @@
 """The animation model: an Animation maps frame k to a Scene; objects deformed and moved by affine matrices."""
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from .._validate import check_int, check_optional_real, check_real, check_text
 from ..errors import ParameterError, SceneError
-from ..model.camera import matmul
 from ..model.scene import concatenate_parts, mesh_part, normalize_or_up, vertex_normals
+# the rigid transforms live with the primitives they move (one definition); re-exported here
+from ..scenes.primitives import apply_affine, compose, rotation_matrix, translation_matrix
 
 DEFAULT_FPS = 24.0
 
@@ -234,7 +234,8 @@ class AnimatedObject:
 
     @classmethod
     def from_trimesh(cls, mesh, albedo, *, crease_degrees=None, deform=None, motion=None, name="object"):
-        """An object from a ``trimesh.Trimesh`` (e.g. a ``trimesh.creation`` primitive).
+        """An object from a mesh: anything with ``vertices`` (V, 3) and ``faces`` (F, 3) -- a
+        :class:`hybridocc.scenes.primitives.Mesh` (the built-ins' primitives) or a ``trimesh.Trimesh``.
 
         ``crease_degrees`` splits vertices at edges sharper than that angle (flat normals for
         boxes and caps), like the built-in scenes' parts; None keeps shared vertices.
@@ -296,39 +297,6 @@ def apply_affine(matrix, points):
     p = np.asarray(points, np.float64)
     x, y, z = p[:, 0], p[:, 1], p[:, 2]
     return np.stack([((m[i, 0] * x + m[i, 1] * y) + m[i, 2] * z) + m[i, 3] for i in range(3)], axis=1)
-
-
-def rotation_matrix(axis, angle):
-    """(4, 4) float64 rotation by ``angle`` radians about the unit-normalised ``axis`` (Rodrigues,
-    written out element by element; libm sin/cos via ``math``)."""
-    k = np.asarray(axis, np.float64)
-    length = float(np.sqrt((k[0] * k[0] + k[1] * k[1]) + k[2] * k[2]))
-    if k.shape != (3,) or not np.isfinite(length) or length == 0.0:
-        raise ParameterError(f"rotation axis must be a finite non-zero 3-vector, got {axis!r}")
-    x, y, z = k / length
-    c, s = math.cos(angle), math.sin(angle)
-    d = 1.0 - c
-    m = np.eye(4)
-    m[:3, :3] = [[c + x * x * d, x * y * d - z * s, x * z * d + y * s],
-                 [y * x * d + z * s, c + y * y * d, y * z * d - x * s],
-                 [z * x * d - y * s, z * y * d + x * s, c + z * z * d]]
-    return m
-
-
-def translation_matrix(offset):
-    """(4, 4) float64 translation by the 3-vector ``offset``."""
-    m = np.eye(4)
-    m[:3, 3] = np.asarray(offset, np.float64)
-    return m
-
-
-def compose(*matrices):
-    """The product ``matrices[0] @ matrices[1] @ ...`` of (4, 4) matrices (applied right to
-    left), summed in a fixed order (:func:`hybridocc.model.camera.matmul`, no BLAS)."""
-    out = np.eye(4)
-    for m in matrices:
-        out = matmul(out, m)
-    return out
 
 
 def transform_normals(matrix, normals):

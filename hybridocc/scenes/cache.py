@@ -1,13 +1,14 @@
 """Built-in scenes built once: in memory for the process, and on disk across processes.
 
-Building ``default`` takes about 0.25 s, after 0.75 s of importing trimesh; a process that finds
-its arrays on disk needs neither (a warm ``hybridocc render`` is about a second faster).  The
-disk entry's name holds a SHA-256 of everything a built-in scene is made from: the bytes of the
-hybridocc sources that build it (``scenes/`` and ``model/``), the trimesh, NumPy and SciPy
-versions, the scene's name and its builder's qualified name; only builders defined in those
-folders are kept on disk (another one's edits would not change the key).  Each entry also
-stores the scene's :meth:`Scene.digest`, checked on load, so a damaged entry is rebuilt (and
-rewritten).  Scenes with textures are not kept on disk.
+Building ``default`` takes about 0.2 s, after about 0.4 s of importing SciPy's sparse graphs
+(for the crease splits); a process that finds its arrays on disk needs neither.  The scenes
+are made by hybridocc's own primitives (:mod:`~hybridocc.scenes.primitives`): building one
+imports no trimesh.  The disk entry's name holds a SHA-256 of everything a built-in scene is
+made from: the bytes of the hybridocc sources that build it (``scenes/``, ``model/`` and
+``_setup_math.py``), the NumPy and SciPy versions, the scene's name and its builder's qualified
+name; only builders defined in those folders are kept on disk (another one's edits would not
+change the key).  Each entry also stores the scene's :meth:`Scene.digest`, checked on load, so
+a damaged entry is rebuilt (and rewritten).  Scenes with textures are not kept on disk.
 
 Where: ``$HYBRIDOCC_CACHE_DIR``; else ``$NUMBA_CACHE_DIR/hybridocc`` (one variable moves, or
 empties, both caches); else ``__pycache__`` beside this module, as Numba does; else
@@ -28,7 +29,9 @@ from ..io.atomic import atomic_path
 from ..model.scene import Scene
 
 _SOURCES = [Path(__file__).resolve().parent, Path(__file__).resolve().parent.parent / "model"]
-_DEPENDENCIES = ("trimesh", "numpy", "scipy")
+#: single modules outside those folders that define a scene's bits (the primitives' sin/cos)
+_SOURCE_FILES = [Path(__file__).resolve().parent.parent / "_setup_math.py"]
+_DEPENDENCIES = ("numpy", "scipy")
 _FIELDS = ("vertices", "faces", "normals", "albedo")
 
 
@@ -59,7 +62,7 @@ def _build_key():
     sources = sorted(path for folder in _SOURCES for path in folder.rglob("*.py"))
     if not sources:  # an install without sources: nothing to key on, so no disk cache
         raise LookupError("no hybridocc sources to key the scene cache on")
-    for path in sources:
+    for path in sources + [path for path in _SOURCE_FILES if path.is_file()]:
         h.update(str(path.relative_to(_SOURCES[0].parent)).encode() + b"\0" + path.read_bytes() + b"\0")
     for name in _DEPENDENCIES:
         h.update(f"{name}={metadata.version(name)}\0".encode())

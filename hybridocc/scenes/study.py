@@ -28,7 +28,8 @@ knows them by name through the registry of :mod:`hybridocc.scenes`.
 """
 
 from ..model.scene import concatenate_parts, mesh_part
-from .build import grid, translated
+from .build import grid
+from .primitives import box, translated
 
 FIN_THICKNESS = 0.02
 FIN_HEIGHT = 0.2
@@ -56,9 +57,6 @@ def fins_scene(*, fin_thickness=FIN_THICKNESS, plate_gap=PLATE_GAP, ground=3.0, 
     -------
     Scene named "fins"
     """
-    import trimesh  # lazy: a built-in scene from the scene cache needs no trimesh (docs/architecture.md)
-
-    box = trimesh.creation.box
     parts = [mesh_part(grid(ground_cells, ground_cells, ground, ground), (0.7, 0.7, 0.7))]
     fx, fz = FIN_CENTRE
     for k in range(FIN_COUNT):  # fins across the sun's shadow direction

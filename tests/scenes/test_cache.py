@@ -103,11 +103,13 @@ def test_an_unwritable_place_means_no_disk_cache_and_no_error(tmp_path, monkeypa
 
 
 def test_a_render_of_a_cached_built_in_scene_imports_no_trimesh_and_no_sparse_scipy(tmp_path):
-    """(Numba itself imports scipy.linalg for BLAS; scipy.sparse and scipy.ndimage stay out.)"""
+    """(Numba itself imports scipy.linalg for BLAS; scipy.sparse and scipy.ndimage stay out.)
+    Building a built-in scene needs no trimesh either (its own primitives), but the crease
+    splits of ``fins``' boxes need scipy.sparse: the first process shows it built the scene."""
     env = dict(os.environ, HYBRIDOCC_CACHE_DIR=str(tmp_path))
-    code = ("import sys, hybridocc as ho\nho.render('plane', lights=2, shadow_resolution=16, width=16, height=12)\n"
+    code = ("import sys, hybridocc as ho\nho.render('fins', lights=2, shadow_resolution=16, width=16, height=12)\n"
             "print(sorted(m for m in ('trimesh', 'scipy.sparse', 'scipy.ndimage') if m in sys.modules))")
     first = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, env=env)
-    assert "trimesh" in first.stdout  # the first process builds the scene (the premise)
+    assert first.stdout.strip().splitlines()[-1] == "['scipy.sparse']"  # built here (the premise), without trimesh
     second = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, env=env)
     assert second.stdout.strip().splitlines()[-1] == "[]"

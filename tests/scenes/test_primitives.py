@@ -1,14 +1,20 @@
 """hybridocc's own primitives (hybridocc/scenes/primitives.py): properties derived from geometry,
 not from the code -- closed and oriented surfaces, Euler characteristics, vertices on the
 analytic surface, signed volumes against the analytic ones -- and a digest of their bytes."""
+import ast
 import hashlib
 import math
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from hybridocc.errors import ParameterError
 from hybridocc.scenes import primitives as prim
+
+REPO = Path(__file__).resolve().parents[2]
 
 
 def signed_volume(mesh):
@@ -187,3 +193,37 @@ PINNED = {
 def test_generator_bytes_are_pinned(name):
     make, expected = PINNED[name]
     assert digest(make()) == expected
+
+
+BUILDERS = [REPO / "hybridocc" / "scenes", REPO / "hybridocc" / "animation"]
+
+
+def trimesh_geometry_uses(path):
+    """``trimesh.creation`` / ``trimesh.transformations`` named in a module (imports or attributes)."""
+    found = []
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            found += [a.name for a in node.names if a.name.startswith(("trimesh.creation", "trimesh.transformations"))]
+        elif isinstance(node, ast.ImportFrom) and (node.module or "").startswith("trimesh"):
+            found += [f"{node.module}.{a.name}" for a in node.names
+                      if f"{node.module}.{a.name}".startswith(("trimesh.creation", "trimesh.transformations"))]
+        elif isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name) and node.value.id == "trimesh" \
+                and node.attr in ("creation", "transformations"):
+            found.append(f"trimesh.{node.attr}")
+    return found
+
+
+def test_no_built_in_scene_or_animation_module_uses_trimesh_geometry():
+    uses = {str(p.relative_to(REPO)): trimesh_geometry_uses(p) for folder in BUILDERS for p in sorted(folder.glob("*.py"))}
+    assert len(uses) > 5  # the scan sees the modules
+    assert {k: v for k, v in uses.items() if v} == {}
+
+
+def test_building_every_built_in_scene_and_animation_imports_no_trimesh(tmp_path):
+    """The stronger form: a process that builds them all (no scene cache) never loads trimesh."""
+    code = ("import sys\nfrom hybridocc.scenes import BUILTIN_SCENES\nfrom hybridocc.animation import get_animation\n"
+            "[build() for build in BUILTIN_SCENES.values()]\n"
+            "[get_animation(name).frame(5) for name in ('flag', 'tube')]\n"
+            "print('trimesh' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=REPO)
+    assert out.stdout.strip().splitlines()[-1] == "False"
