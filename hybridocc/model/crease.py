@@ -15,21 +15,20 @@ but every step is defined without a tie-breaking choice of NumPy's:
 
 Only the order of the faces *inside* a group is left open by that definition: trimesh takes it
 from an unstable ``argsort`` whose ties NumPy resolves differently on different CPUs (X86_V2
-against X86_V3/X86_V4 dispatch; AArch64 uses yet other kernels).  Here a group's faces come in
-increasing index order, except for the group layouts listed in
-:mod:`hybridocc.model._crease_orders` -- the built-in primitives' (boxes, 40-section
-cylinders), recorded once from trimesh 5.2.5 under X86_V3/X86_V4 dispatch and checked by a
-SHA-256 -- which keep the order the golden digests were made with (docs/reproducibility.md).
+against X86_V3/X86_V4 dispatch; AArch64 uses yet other kernels).  Here a group's faces always
+come in increasing index order.  (Up to output format 6 a table kept, for the group layouts
+of trimesh 5.2.5's boxes and 32- and 40-section cylinders, the order trimesh gave them on an
+X86_V3/X86_V4 machine, so that the built-in scenes kept their digests; since format 7 the
+built-in scenes are made of hybridocc's own primitives, no built-in split has such a layout,
+and the table is gone.)
 """
-import hashlib
 import math
 
 import numpy as np
 
 from .._validate import check_real
-from ._crease_orders import LEGACY_ORDERS, check_table
 
-__all__ = ["crease_split", "layout_key"]
+__all__ = ["crease_split"]
 
 
 def _unit_face_normals(vertices, faces):
@@ -60,14 +59,6 @@ def face_adjacency(faces, vertex_count):
         return pairs.reshape(0, 2)
     pair_key = pairs[:, 0] * np.int64(len(f)) + pairs[:, 1]
     return pairs[np.argsort(pair_key, kind="stable")]
-
-
-def layout_key(faces, group):
-    """SHA-256 hex of the faces (int64) and each face's group index (int64): a group layout."""
-    h = hashlib.sha256()
-    h.update(np.ascontiguousarray(faces, "<i8").tobytes())
-    h.update(np.ascontiguousarray(group, "<i8").tobytes())
-    return h.hexdigest()
 
 
 def groups(vertices, faces, angle_degrees):
@@ -116,13 +107,6 @@ def crease_split(mesh, angle_degrees, *, return_source=False):
     if parts is None:
         out = vertices.copy(), faces.copy()
         return out + (np.arange(len(vertices), dtype=np.int64),) if return_source else out
-    group = np.empty(len(faces), np.int64)
-    for g, members in enumerate(parts):
-        group[members] = g
-    legacy = LEGACY_ORDERS.get(layout_key(faces, group))
-    if legacy is not None:
-        check_table()
-        parts = [np.asarray(p, np.int64) for p in legacy]
     out_v, out_f, out_s, offset = [], [], [], 0
     remap = np.empty(len(vertices), np.int64)
     for members in parts:

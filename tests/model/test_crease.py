@@ -5,7 +5,6 @@ import trimesh
 
 import hybridocc as ho
 from hybridocc.model import crease
-from hybridocc.model._crease_orders import LEGACY_ORDERS, TABLE_SHA256, table_digest
 
 
 def triangles(vertices, faces):
@@ -28,30 +27,18 @@ def test_same_groups_and_triangles_as_trimesh_smooth_shade(mesh):
                                                        for c in theirs.metadata["original_components"]]
 
 
-def test_a_layout_outside_the_table_keeps_faces_ascending_in_each_group():
-    mesh = trimesh.creation.cylinder(radius=0.3, height=1.0, sections=7)
+@pytest.mark.parametrize("mesh", [trimesh.creation.cylinder(radius=0.3, height=1.0, sections=7),
+                                  trimesh.creation.box((0.25, 1.1, 0.5)),  # a layout once kept in trimesh's order
+                                  trimesh.creation.cylinder(radius=0.055, height=0.6, sections=40)],
+                         ids=["cyl7", "trimesh-box", "trimesh-cyl40"])
+def test_every_group_keeps_its_faces_ascending(mesh):
     v, f = crease.crease_split(mesh, 30)
     groups = crease.groups(mesh.vertices, mesh.faces, 30.0)
     # each output face is the input face of the same rank in the concatenated ascending groups
     order = np.concatenate(groups)
-    assert triangles(v, f[:len(groups[0])]) == triangles(mesh.vertices, mesh.faces[groups[0]])
-    for k in (0, len(order) // 2, len(order) - 1):
-        assert np.allclose(v[f[k]], mesh.vertices[mesh.faces[order[k]]])
-
-
-def test_the_built_in_box_uses_the_recorded_order():
-    mesh = trimesh.creation.box((0.25, 1.1, 0.5))
-    v, f = crease.crease_split(mesh, 30)
-    recorded = [np.asarray(g) for g in LEGACY_ORDERS[crease.layout_key(mesh.faces, np.repeat(np.arange(6), 2)[
-        np.argsort(np.concatenate(crease.groups(mesh.vertices, mesh.faces, 30.0)), kind="stable")])]]
-    order = np.concatenate(recorded)
-    assert not np.array_equal(order, np.sort(order)), "the box's recorded order is not the ascending one"
+    assert all(np.array_equal(g, np.sort(g)) for g in groups)
     for k in range(len(order)):
         assert np.array_equal(v[f[k]], np.asarray(mesh.vertices, np.float64)[mesh.faces[order[k]]])
-
-
-def test_the_table_is_intact():
-    assert table_digest(LEGACY_ORDERS) == TABLE_SHA256 and len(LEGACY_ORDERS) == 3
 
 
 @pytest.mark.parametrize("angle", [0, 180, -5, float("nan"), "30", True])
