@@ -93,7 +93,8 @@ def crease_split(mesh, angle_degrees, *, return_source=False):
 
     Parameters
     ----------
-    mesh : trimesh.Trimesh
+    mesh : anything with ``vertices`` (V, 3) and ``faces`` (F, 3) (a
+        :class:`hybridocc.scenes.primitives.Mesh`, a ``trimesh.Trimesh``); only those are read
     angle_degrees : float
         In (0, 180): adjacent faces whose normals differ by less stay connected.
     return_source : bool

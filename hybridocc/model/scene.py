@@ -429,7 +429,9 @@ def concatenate_textured_parts(parts, name):
 
 
 def mesh_part(mesh, albedo, *, crease_degrees=None):
-    """A trimesh primitive as a (vertices, faces, normals, albedo) part.
+    """A mesh -- anything with ``vertices`` (V, 3) and ``faces`` (F, 3): a built-in scene's
+    :class:`hybridocc.scenes.primitives.Mesh` or a ``trimesh.Trimesh`` -- as a (vertices, faces,
+    normals, albedo) part; only those two arrays are read (normals: :func:`vertex_normals`).
 
     ``crease_degrees`` splits vertices at edges sharper than that angle so boxes and cylinder
     caps get flat normals; None keeps the mesh's shared vertices (smooth shading).
