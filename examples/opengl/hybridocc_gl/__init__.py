@@ -10,7 +10,7 @@ every Renderer created without ``bugs=``.
 import os
 
 from .context import GL_VERSION, context_unavailable, create_context
-from .pipeline import BUGS, Inputs, Renderer as _Renderer
+from .pipeline import BUG_CLASSES, BUGS, Inputs, Renderer as _Renderer
 
 
 class Renderer(_Renderer):
@@ -22,4 +22,4 @@ class Renderer(_Renderer):
         super().__init__(ctx, bugs=bugs, batch_size=batch_size)
 
 
-__all__ = ["BUGS", "GL_VERSION", "Inputs", "Renderer", "context_unavailable", "create_context"]
+__all__ = ["BUG_CLASSES", "BUGS", "GL_VERSION", "Inputs", "Renderer", "context_unavailable", "create_context"]

@@ -18,6 +18,13 @@ GL_TEXTURE_2D_ARRAY = 0x8C1A
 GL_TEXTURE_MIN_FILTER = 0x2801
 GL_TEXTURE_MAG_FILTER = 0x2800
 GL_TEXTURE_COMPARE_MODE = 0x884C
+GL_TEXTURE_COMPARE_FUNC = 0x884D
+GL_TEXTURE_WRAP_S = 0x2802
+GL_TEXTURE_WRAP_T = 0x2803
+GL_COMPARE_REF_TO_TEXTURE = 0x884E
+GL_LEQUAL = 0x0203
+GL_CLAMP_TO_EDGE = 0x812F
+GL_LINEAR = 0x2601
 GL_NEAREST = 0x2600
 GL_NONE = 0
 GL_DEPTH_COMPONENT = 0x1902
@@ -128,6 +135,18 @@ class GL:
         self.glBindTexture(GL_TEXTURE_2D_ARRAY, 0)
         self.check("creating a depth texture array")
         return tex
+
+    def hardware_pcf(self, tex):
+        """Seeded bug ``shadow_hardware_pcf``: a depth texture array sampled as a shadow sampler,
+        GL_LINEAR with GL_COMPARE_REF_TO_TEXTURE (LEQUAL: lit where ref <= stored), which
+        filters the four nearest comparisons bilinearly instead of the spec's nearest texel."""
+        self.glBindTexture(GL_TEXTURE_2D_ARRAY, tex)
+        for name, value in ((GL_TEXTURE_MIN_FILTER, GL_LINEAR), (GL_TEXTURE_MAG_FILTER, GL_LINEAR),
+                            (GL_TEXTURE_WRAP_S, GL_CLAMP_TO_EDGE), (GL_TEXTURE_WRAP_T, GL_CLAMP_TO_EDGE),
+                            (GL_TEXTURE_COMPARE_MODE, GL_COMPARE_REF_TO_TEXTURE), (GL_TEXTURE_COMPARE_FUNC, GL_LEQUAL)):
+            self.glTexParameteri(GL_TEXTURE_2D_ARRAY, name, value)
+        self.glBindTexture(GL_TEXTURE_2D_ARRAY, 0)
+        self.check("setting hardware PCF")
 
     def write_layers(self, tex, maps):
         """Upload (B, R, R) float32 depths into layers 0..B-1 of a depth texture array."""

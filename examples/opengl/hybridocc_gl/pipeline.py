@@ -47,11 +47,53 @@ BUGS = {
     "visibility_unweighted": ("visibility weights the lights by mean RGB, not Rec. 709 luminance",
                               ("visibility",)),
     "filter_no_depth_cut": ("the AO filter averages across depth edges", ("ao", "final")),
+    # classes of issue 26: conventions a port gets wrong (see BUG_CLASSES)
+    "global_fragcoord_corner": ("global pass: pixel = ivec2(gl_FragCoord.xy + 0.5), every read one pixel "
+                                "diagonally off", ("visibility", "global", "final")),
+    "ssao_fragcoord_corner": ("SSAO: pixel = ivec2(gl_FragCoord.xy + 0.5)", ("ao_raw", "ao", "final")),
+    "filter_fragcoord_corner": ("AO filter: pixel = ivec2(gl_FragCoord.xy + 0.5)", ("ao", "final")),
+    "combine_fragcoord_corner": ("combination: pixel = ivec2(gl_FragCoord.xy + 0.5)", ("final",)),
+    "ssao_sample_uv_half_texel": ("SSAO samples read with texture() at (x, y) + 0.5 texel, nearest filtering: "
+                                  "the texel rounded, not floored", ("ao_raw", "ao", "final")),
+    "lights_skip_last_of_batch": ("the light loop stops one light short of each batch (b < count - 1)",
+                                  ("visibility", "global", "final")),
+    "ssao_one_sample_short": ("SSAO loop over K - 1 samples, divided by K", ("ao_raw", "ao", "final")),
+    "filter_one_tap_short": ("the AO filter loop stops one tap short in x and y (d < half_width)", ("ao", "final")),
+    "accumulate_float16": ("the light loop accumulates into RGBA16F targets (every blended sum rounded to "
+                           "half precision)", ("visibility", "global", "final")),
+    "shadow_lookup_half_texel": ("shadow lookup texel floor(s + offset + 0.5): texel centres taken at integers",
+                                 ("visibility", "global", "final")),
+    "shadow_hardware_pcf": ("shadow lookup with GL_LINEAR hardware PCF (sampler2DArrayShadow) instead of the "
+                            "nearest texel", ("visibility", "global", "final")),
+    "shadow_cull_back_faces": ("shadow pass culls the faces turned away from the light (maps are double-sided)",
+                               ("shadow_maps", "visibility", "global", "final")),
+    "noise_transposed": ("the noise tile read transposed ([col, row])", ("visibility", "global", "final")),
+}
+
+#: the class of each seeded bug (issue 26: a catalogue that grows by classes)
+BUG_CLASSES = {
+    "fill_bottom_right": "rasterization", "no_half_pixel": "fragment coordinates",
+    "probe_v_flipped": "probe conventions", "probe_rotated_y90": "probe conventions",
+    "no_noise_offset": "noise addressing", "noise_not_tiled_per_light": "noise addressing",
+    "bias_halved": "shadow bias", "bias_wrong_normal": "shadow bias", "ssao_radius_doubled": "parameters",
+    "dither_filter_off": "filter", "ao_not_clamped": "formula", "final_global_plus_ao": "formula",
+    "no_divide_by_pi": "formula", "shadow_float16": "storage precision", "no_face_camera": "normals",
+    "visibility_unweighted": "formula", "filter_no_depth_cut": "filter",
+    "global_fragcoord_corner": "fragment coordinates", "ssao_fragcoord_corner": "fragment coordinates",
+    "filter_fragcoord_corner": "fragment coordinates", "combine_fragcoord_corner": "fragment coordinates",
+    "ssao_sample_uv_half_texel": "fragment coordinates", "lights_skip_last_of_batch": "loop bounds",
+    "ssao_one_sample_short": "loop bounds", "filter_one_tap_short": "loop bounds",
+    "accumulate_float16": "accumulation precision", "shadow_lookup_half_texel": "shadow-map texels",
+    "shadow_hardware_pcf": "shadow-map texels", "shadow_cull_back_faces": "face culling",
+    "noise_transposed": "noise addressing",
 }
 
 GL_BUGS_IN_SHADERS = {"no_half_pixel", "no_noise_offset", "noise_not_tiled_per_light", "bias_halved",
                       "bias_wrong_normal", "ao_not_clamped", "final_global_plus_ao", "no_divide_by_pi",
-                      "no_face_camera", "filter_no_depth_cut", "shadow_float16"}
+                      "no_face_camera", "filter_no_depth_cut", "shadow_float16", "global_fragcoord_corner",
+                      "ssao_fragcoord_corner", "filter_fragcoord_corner", "combine_fragcoord_corner",
+                      "ssao_sample_uv_half_texel", "lights_skip_last_of_batch", "ssao_one_sample_short",
+                      "filter_one_tap_short", "shadow_lookup_half_texel", "shadow_hardware_pcf", "noise_transposed"}
 
 
 @dataclass
@@ -108,6 +150,14 @@ class Inputs:
             shifts=exp["noise_shifts"], kernel=exp["ssao_kernel"], rotations=exp["ssao_rotations"],
             taps=exp["ssao_filter_taps"], ssao_radius=ssao["radius"], ssao_bias=ssao["bias"],
             depth_tolerance=ssao["depth_tolerance"])
+
+
+#: the window-space winding of a face turned towards the light in the shadow pass (SHADOW_VS),
+#: for the seeded bug ``shadow_cull_back_faces``.  Measured: culling the other winding ("cw")
+#: moves 34 % of courtyard-96x72's map texels (the lit faces go), culling this one 0.01 % (there
+#: the nearest surface faces the light); on the default and fins scenes at 96 x 72 this one
+#: moves 13.5 % and 14.6 % (nearest faces turned away from the light), the other 17.5 and 17.1 %
+CULL_FRONT_FACE = "ccw"
 
 
 def _f4(a):
@@ -317,6 +367,10 @@ class Renderer:
         ctx.depth_func = "<"
         self._set(self.p_shadow, "resolution", float(r))
         self._set(self.p_shadow, "mirror", self.mirror)
+        if "shadow_cull_back_faces" in self.bugs:
+            ctx.enable(moderngl.CULL_FACE)
+            ctx.front_face = CULL_FRONT_FACE
+            ctx.cull_face = "back"
         for layer, light in enumerate(lights):
             fbo = gl.framebuffer([], depth=tex, depth_layer=layer)
             try:
@@ -329,9 +383,13 @@ class Renderer:
                 gl.glBindFramebuffer(glraw.GL_FRAMEBUFFER, 0)
                 gl.delete_framebuffer(fbo)
         ctx.disable(moderngl.DEPTH_TEST)
+        ctx.disable(moderngl.CULL_FACE)
 
     def _map_array(self, inp, layers):
-        return self.gl.depth_texture_array(inp.resolution, layers)
+        tex = self.gl.depth_texture_array(inp.resolution, layers)
+        if "shadow_hardware_pcf" in self.bugs:
+            self.gl.hardware_pcf(tex)
+        return tex
 
     def shadow_maps(self, inp, lights):
         """(M, R, R) float32 maps of the given light indices, ``[row, col]`` = ``[y_texel, x_texel]``."""
@@ -370,7 +428,8 @@ class Renderer:
             tex = {"depth_tex": own(self._texture(gbuf["depth"])), "normal_tex": own(self._texture(gbuf["normal"])),
                    "id_tex": own(self._texture(gbuf["triangle_id"], "i4")), "noise_tex": own(self._texture(inp.noise))}
             albedo = own(self._texture(gbuf["albedo"]))
-            rgbw, visible = own(self._target(w, h, 4)), own(self._target(w, h, 4))
+            acc = "f2" if "accumulate_float16" in self.bugs else "f4"
+            rgbw, visible = own(self._target(w, h, 4, acc)), own(self._target(w, h, 4, acc))
             outputs = [own(self._target(w, h, 4)), own(self._target(w, h, 1)), own(self._target(w, h, 4))]
             return self._light_loop(inp, n, maps, tex, albedo, rgbw, visible, outputs)
 
@@ -411,7 +470,9 @@ class Renderer:
                     self.gl.write_layers(array, maps[start:start + len(chunk)])
                 self._set(p, "first", start)
                 self._set(p, "count", len(chunk))
-                self._fullscreen(p, [rgbw, visible], dict(tex, maps=array), w, h, blend=True)
+                # the maps on unit 0: with the seeded bug's sampler2DArrayShadow on unit 4 (or unit 1
+                # in a two-sampler test) llvmpipe fails the draw with GL_INVALID_OPERATION
+                self._fullscreen(p, [rgbw, visible], {"maps": array, **tex}, w, h, blend=True)
                 self.ctx.finish()
             finally:
                 self.gl.delete_texture(array)

@@ -58,6 +58,19 @@ SHADOW_FS = """
 void main() {}
 """
 
+def _pixel(bug):
+    """The pixel a full-screen pass works on: gl_FragCoord.xy is the pixel centre (col + 0.5,
+    row + 0.5).  Seeded bug ``BUG_<bug>``: taken as the corner, ``+ 0.5`` moves every read one
+    pixel diagonally (the pass computes pixel (col + 1, row + 1) into pixel (col, row))."""
+    return f"""
+#ifdef BUG_{bug}
+    ivec2 pix = ivec2(gl_FragCoord.xy + 0.5);
+#else
+    ivec2 pix = ivec2(gl_FragCoord.xy);
+#endif
+"""
+
+
 FULLSCREEN_VS = """
 void main() {
     vec2 p = vec2((gl_VertexID << 1) & 2, gl_VertexID & 2);
@@ -102,7 +115,11 @@ uniform sampler2D depth_tex;
 uniform sampler2D normal_tex;
 uniform isampler2D id_tex;
 uniform sampler2D noise_tex;
+#ifdef BUG_SHADOW_HARDWARE_PCF
+uniform sampler2DArrayShadow maps;     // GL_LINEAR + GL_COMPARE_REF_TO_TEXTURE: 2 x 2 bilinear PCF
+#else
 uniform sampler2DArray maps;
+#endif
 uniform mat4 view_to_world;
 uniform mat3 world_to_view;
 uniform vec3 eye;
@@ -114,9 +131,7 @@ uniform int flip_x;
 uniform int flip_y;
 layout(location = 0) out vec4 out_rgbw;     // sum E c v (rgb), sum Y c
 layout(location = 1) out vec4 out_visible;  // sum Y c v
-void main() {
-    ivec2 pix = ivec2(gl_FragCoord.xy);
-    out_rgbw = vec4(0.0);
+void main() {""" + _pixel("GLOBAL_FRAGCOORD_CORNER") + """    out_rgbw = vec4(0.0);
     out_visible = vec4(0.0);
     if (texelFetch(id_tex, pix, 0).r < 0) return;
     vec3 p = (view_to_world * vec4(view_position(pix, texelFetch(depth_tex, pix, 0).r), 1.0)).xyz;
@@ -125,7 +140,12 @@ void main() {
     if (dot(n, eye - p) < 0.0) n = -n;
 #endif
     vec4 hp = vec4(p, 1.0);
-    for (int b = 0; b < count; ++b) {
+#ifdef BUG_LIGHTS_SKIP_LAST_OF_BATCH
+    int batch_lights = count - 1;
+#else
+    int batch_lights = count;
+#endif
+    for (int b = 0; b < batch_lights; ++b) {
         Light L = lights[first + b];
         float c = dot(n, L.direction.xyz);
         if (!(c > 0.0)) continue;
@@ -134,11 +154,19 @@ void main() {
 #ifdef BUG_NOISE_NOT_TILED_PER_LIGHT
         shift = ivec2(0);
 #endif
-        vec2 offset = noise_radius * texelFetch(noise_tex, (pix + shift) % noise_size, 0).xy;
+        ivec2 cell = (pix + shift) % noise_size;
+#ifdef BUG_NOISE_TRANSPOSED
+        cell = cell.yx;
+#endif
+        vec2 offset = noise_radius * texelFetch(noise_tex, cell, 0).xy;
 #ifdef BUG_NO_NOISE_OFFSET
         offset = vec2(0.0);
 #endif
+#ifdef BUG_SHADOW_LOOKUP_HALF_TEXEL
+        ivec2 t = ivec2(floor(s.xy + offset + 0.5));   // texel centres taken at integers
+#else
         ivec2 t = ivec2(floor(s.xy + offset));
+#endif
         float visible = 1.0;
         if (all(greaterThanEqual(t, ivec2(0))) && all(lessThan(t, ivec2(map_size)))) {
             float cb = c;
@@ -151,12 +179,18 @@ void main() {
 #ifdef BUG_BIAS_HALVED
             bias *= 0.5;
 #endif
+#ifdef BUG_SHADOW_HARDWARE_PCF
+            vec2 uv = (s.xy + offset) / float(map_size);   // texel t spans [t, t + 1) / R
+            uv = vec2(flip_x != 0 ? 1.0 - uv.x : uv.x, flip_y != 0 ? 1.0 - uv.y : uv.y);
+            visible = texture(maps, vec4(uv, float(b), s.z - bias));
+#else
             ivec2 tt = ivec2(flip_x != 0 ? map_size - 1 - t.x : t.x, flip_y != 0 ? map_size - 1 - t.y : t.y);
             float stored = texelFetch(maps, ivec3(tt, b), 0).r;
 #ifdef BUG_SHADOW_FLOAT16
             stored = unpackHalf2x16(packHalf2x16(vec2(stored, 0.0))).x;
 #endif
             if (s.z - bias > stored) visible = 0.0;
+#endif
         }
         float y = L.irradiance.w * c;
         out_rgbw += vec4(L.irradiance.rgb * (c * visible), y);
@@ -199,15 +233,18 @@ uniform int tile;
 uniform float radius;
 uniform float bias;
 layout(location = 0) out float out_ao;
-void main() {
-    ivec2 pix = ivec2(gl_FragCoord.xy);
-    float z = texelFetch(depth_tex, pix, 0).r;
+void main() {""" + _pixel("SSAO_FRAGCOORD_CORNER") + """    float z = texelFetch(depth_tex, pix, 0).r;
     if (z == 1.0) { out_ao = 1.0; return; }
     vec3 P = view_position(pix, z);
     int cell = ((pix.y % tile) * tile + pix.x % tile) * 3;
     vec3 r0 = rotation_rows[cell].xyz, r1 = rotation_rows[cell + 1].xyz, r2 = rotation_rows[cell + 2].xyz;
     int hits = 0;
-    for (int i = 0; i < samples; ++i) {
+#ifdef BUG_SSAO_ONE_SAMPLE_SHORT
+    int loop_samples = samples - 1;     // still divided by samples below
+#else
+    int loop_samples = samples;
+#endif
+    for (int i = 0; i < loop_samples; ++i) {
         vec3 k = kernel[i].xyz;
         vec3 S = P + radius * vec3(dot(r0, k), dot(r1, k), dot(r2, k));
         float ds = -S.z;
@@ -215,7 +252,11 @@ void main() {
         float xw = (p00 * S.x / ds + 1.0) * 0.5 * size.x;
         float yw = (1.0 - p11 * S.y / ds) * 0.5 * size.y;
         if (!(xw >= 0.0 && xw < size.x && yw >= 0.0 && yw < size.y)) continue;
+#ifdef BUG_SSAO_SAMPLE_UV_HALF_TEXEL
+        float zq = texture(depth_tex, (vec2(xw, yw) + 0.5) / size).r;   // "texel centre": nearest rounds
+#else
         float zq = texelFetch(depth_tex, ivec2(floor(vec2(xw, yw))), 0).r;
+#endif
         if (zq == 1.0) continue;
         float diff = ds - linear_depth(zq);
         if (bias < diff && diff < radius) hits += 1;
@@ -236,15 +277,18 @@ uniform float taps[17];
 uniform int half_width;
 uniform float tolerance;
 layout(location = 0) out float out_ao;
-void main() {
-    ivec2 pix = ivec2(gl_FragCoord.xy);
-    ivec2 dims = ivec2(size);
+void main() {""" + _pixel("FILTER_FRAGCOORD_CORNER") + """    ivec2 dims = ivec2(size);
     float z = texelFetch(depth_tex, pix, 0).r;
     if (z == 1.0) { out_ao = 1.0; return; }
     float dp = linear_depth(z);
     float acc = 0.0, wsum = 0.0;
-    for (int dy = -half_width; dy <= half_width; ++dy) {
-        for (int dx = -half_width; dx <= half_width; ++dx) {
+#ifdef BUG_FILTER_ONE_TAP_SHORT
+    int last = half_width - 1;          // one tap fewer in x and in y
+#else
+    int last = half_width;
+#endif
+    for (int dy = -half_width; dy <= last; ++dy) {
+        for (int dx = -half_width; dx <= last; ++dx) {
             ivec2 q = pix + ivec2(dx, dy);
             if (any(lessThan(q, ivec2(0))) || any(greaterThanEqual(q, dims))) continue;
             float zq = texelFetch(depth_tex, q, 0).r;
@@ -265,9 +309,7 @@ COMBINE_FS = """
 uniform sampler2D global_tex;
 uniform sampler2D ao_tex;
 layout(location = 0) out vec4 out_final;
-void main() {
-    ivec2 pix = ivec2(gl_FragCoord.xy);
-    vec3 g = texelFetch(global_tex, pix, 0).rgb;
+void main() {""" + _pixel("COMBINE_FRAGCOORD_CORNER") + """    vec3 g = texelFetch(global_tex, pix, 0).rgb;
     float ao = texelFetch(ao_tex, pix, 0).r;
 #ifdef BUG_FINAL_GLOBAL_PLUS_AO
     out_final = vec4(g + ao, 0.0);

@@ -18,6 +18,7 @@ import numpy as np
 
 import hybridocc
 from hybridocc import compare
+from hybridocc.oracle.fed import fed_tolerance_of
 
 IMAGE_LAYERS = ("triangle_id", "depth", "normal", "albedo", "position", "visibility", "global", "ao_raw", "ao",
                 "final")
@@ -31,6 +32,19 @@ def coverage(ref_ids, ids):
                    max_abs=0, position_tolerance=0, max_failing_fraction=0)
 
 
+def map_coverage(ref_maps, maps):
+    """Comparison of the maps' covered texels (depth < 1), exact but for texels within one texel
+    of a covered edge of the reference.  The GPU transforms the vertices in float32 and the
+    oracle in float64 (docs/rasterization.md, sections 4 and 12), so a snapped corner can differ
+    by one subpixel and flip a texel centre that lies that close to an edge (measured: 1 texel of
+    655 360 on default-40l-b16-k12, light 39, texel (29, 125)); a hole or a culled face is not
+    near an edge."""
+    r = ref_maps.shape[-1]
+    return compare((np.asarray(ref_maps) < 1).astype(np.uint8).reshape(-1, r),
+                   (np.asarray(maps) < 1).astype(np.uint8).reshape(-1, r),
+                   max_abs=0, position_tolerance=1, max_failing_fraction=0)
+
+
 def shadow_maps(ref_maps, maps):
     r = ref_maps.shape[-1]
     return compare(ref_maps.reshape(-1, r), np.ascontiguousarray(maps).reshape(-1, r), **SHADOW_MAP_TOLERANCE)
@@ -40,19 +54,54 @@ def lights(ref_irradiance, irradiance):
     return compare(np.asarray(ref_irradiance), np.asarray(irradiance, np.float64), **LIGHTS_TOLERANCE)
 
 
+def near_far(ref):
+    """The reference camera's (near, far): compare() tests the depth layer in view depth with it."""
+    cam = ref.inputs.meta["parameters"]["camera"]
+    return float(cam["near"]), float(cam["far"])
+
+
+def layer(ref, name, image):
+    """The default check of one image layer of the oracle's render."""
+    extra = {"near_far": near_far(ref)} if name == "depth" else {}
+    return compare(ref[name], image, layer=name, ssao_samples=ref.settings.ssao_samples, nonfinite="fail", **extra)
+
+
 def all_layers(ref, frame, maps):
     """{layer: Comparison} for every check, the frame from Renderer.render, maps from Renderer.shadow_maps."""
     out = {"lights": lights(ref.inputs["light_irradiance"], frame["light_irradiance"]),
            "coverage": coverage(ref["triangle_id"], frame["triangle_id"]),
            "shadow_maps": shadow_maps(ref.inputs["shadow_maps"], maps)}
-    k = ref.settings.ssao_samples
-    for layer in IMAGE_LAYERS:
-        out[layer] = compare(ref[layer], frame[layer], layer=layer, ssao_samples=k, nonfinite="fail")
+    for name in IMAGE_LAYERS:
+        out[name] = layer(ref, name, frame[name])
     return out
+
+
+FED_LAYERS = ("position", "visibility", "global", "ao_raw", "ao", "final")
+
+
+def fed_outputs(renderer, ref, inp):
+    """Each stage fed with the oracle's own inputs: the light loop with its G-buffer, every map and
+    the exported lights; SSAO with its depth; the filter with its ao_raw; the combination with its
+    global and ao."""
+    out = renderer.global_pass(inp, ref.buffers, inp.light_directions, inp.light_irradiance,
+                               maps=ref.inputs["shadow_maps"])
+    out["ao_raw"] = renderer.ssao(inp, ref["depth"])
+    out["ao"] = renderer.filter(inp, ref["ao_raw"], ref["depth"])
+    out["final"] = renderer.combine(inp, ref["global"], ref["ao"])
+    return {name: out[name] for name in FED_LAYERS}
+
+
+def fed_layers(ref, fed):
+    """{layer: Comparison} of the fed stages' outputs, at hybridocc's fed-stage tolerances
+    (``hybridocc.oracle.fed``: exact for SSAO counts, the filter at these K and the combination,
+    float32 bounds for the light loop; docs/oracle.md, "Fed stages")."""
+    return {name: compare(ref[name], fed[name], tolerance=fed_tolerance_of(ref, name), nonfinite="fail")
+            for name in FED_LAYERS}
 
 
 def failing(results):
     return sorted(name for name, result in results.items() if not result)
 
 
-__all__ = ["IMAGE_LAYERS", "all_layers", "coverage", "failing", "hybridocc", "lights", "shadow_maps"]
+__all__ = ["FED_LAYERS", "IMAGE_LAYERS", "all_layers", "coverage", "failing", "fed_layers", "fed_outputs", "hybridocc",
+           "layer", "lights", "map_coverage", "near_far", "shadow_maps"]

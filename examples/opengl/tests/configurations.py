@@ -1,9 +1,17 @@
-"""The configurations the client is tested on: three scenes at two resolutions.
+"""The configurations the client is tested on: three scenes at two resolutions, and two that
+cross the client's boundaries.
 
-Sizes are small enough for Mesa llvmpipe on 2 shared cores.  Every map is exported
+Sizes are small enough for Mesa llvmpipe on 2 shared cores.  The six scene x size
+configurations have at most 32 lights (one batch of the default ``Renderer(batch_size=32)``)
+and K = 16; the two boundary configurations (:data:`BOUNDARY`) have 40 lights, drawn in batches
+of 16 (16 + 16 + 8: a batch size that does not divide the light count) and of 32 (32 + 8:
+more lights than one default batch), with K = 12 and K = 24 SSAO samples.  Every map is exported
 (``shadow_maps="all"``) so the lookup can be tested on the oracle's own maps.  The SSAO radius
 is 10 % of the scene's bounding-box diagonal (the default 3 % is about a pixel at these sizes,
-where AO is all ones and would test nothing).
+where AO is all ones and would test nothing), 25 % in the courtyard, whose open yard has little
+concave detail: at 10 % a constant ``ao_raw`` would be over the threshold on only 0.36-0.72 %
+of its pixels (uninformative, under 1 %), at 25 % on 1.25-1.9 % (measured with compare against
+an all-ones image).
 """
 from pathlib import Path
 
@@ -14,20 +22,32 @@ SCENES = {
     "fins": dict(scene="fins", ssao_radius=0.42),
     # smooth shared-vertex normals (crease 180; the file has none, and the default is flat since
     # output format 4): normals that face away from the camera at silhouettes test face-camera
-    "courtyard": dict(scene=str(DATA / "courtyard.glb"), ssao_radius=0.6, crease_angle=180.0),
+    "courtyard": dict(scene=str(DATA / "courtyard.glb"), ssao_radius=1.5, crease_angle=180.0),
 }
 SIZES = {
     "96x72": dict(width=96, height=72, lights=16, shadow_resolution=128, ssao_samples=16),
     "160x120": dict(width=160, height=120, lights=32, shadow_resolution=256, ssao_samples=16),
 }
-CONFIGS = {f"{s}-{z}": (s, z) for s in SCENES for z in SIZES}
+DEFAULT_BATCH = 32  # Renderer(batch_size=) of the scene x size configurations
+BOUNDARY_SIZE = dict(width=96, height=72, lights=40, shadow_resolution=128)
+BOUNDARY = {  # name -> (scene, settings, the Renderer's batch size)
+    "default-40l-b16-k12": ("default", dict(BOUNDARY_SIZE, ssao_samples=12), 16),
+    "courtyard-40l-b32-k24": ("courtyard", dict(BOUNDARY_SIZE, ssao_samples=24), 32),
+}
+#: every configuration: name -> (scene, settings, the Renderer's batch size)
+CONFIGS = {**{f"{s}-{z}": (s, SIZES[z], DEFAULT_BATCH) for s in SCENES for z in SIZES}, **BOUNDARY}
+
+
+def batch_size(name):
+    """The Renderer batch size a configuration (or "edges") is tested with."""
+    return CONFIGS[name][2] if name in CONFIGS else DEFAULT_BATCH
 
 
 def reference(factory, name):
     """``hybridocc_reference`` (the plugin's fixture) of one of :data:`CONFIGS`."""
-    scene, size = CONFIGS[name]
+    scene, settings, _ = CONFIGS[name]
     fields = dict(SCENES[scene])
-    return factory(scene=fields.pop("scene"), shadow_maps="all", **SIZES[size], **fields)
+    return factory(scene=fields.pop("scene"), shadow_maps="all", **settings, **fields)
 
 
 # --------------------------------------------------------------------------------------------

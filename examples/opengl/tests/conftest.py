@@ -32,14 +32,15 @@ _FRAMES = {}
 
 @pytest.fixture(scope="session")
 def renderer(gl_context):
-    """``renderer(bugs=None)``: one compiled Renderer per set of seeded bugs, shared by the session.
+    """``renderer(bugs=None, config=None)``: one compiled Renderer per set of seeded bugs and batch
+    size (that of configuration ``config``, configurations.batch_size), shared by the session.
 
     ``bugs=None`` is the client as configured: correct, or with the bugs named in
     $HYBRIDOCC_GL_BUG (``HYBRIDOCC_GL_BUG=bias_halved pytest`` shows the suite catching one)."""
-    def get(bugs=None):
-        key = frozenset(_env_bugs() if bugs is None else bugs)
+    def get(bugs=None, config=None):
+        key = (frozenset(_env_bugs() if bugs is None else bugs), configurations.batch_size(config))
         if key not in _RENDERERS:
-            _RENDERERS[key] = Renderer(gl_context, bugs=key)
+            _RENDERERS[key] = Renderer(gl_context, bugs=key[0], batch_size=key[1])
         return _RENDERERS[key]
     return get
 
@@ -62,7 +63,7 @@ def frame(config_reference, renderer):
         bugs = frozenset(_env_bugs() if bugs is None else bugs)
         key = (str(ref.path), bugs)
         if key not in _FRAMES:
-            r = renderer(bugs)
+            r = renderer(bugs, name)
             inp = Inputs.from_export(ref.inputs)
             _FRAMES[key] = (inp, r.render(inp), r.shadow_maps(inp, ref.inputs["shadow_map_indices"]))
         inp, out, maps = _FRAMES[key]

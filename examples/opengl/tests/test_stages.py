@@ -40,7 +40,8 @@ def test_coverage_on_pixel_centre_edges(frame):
 def test_shadow_maps(name, frame):
     ref, _, _, maps = frame(name)
     ref_maps = ref.inputs["shadow_maps"]
-    assert np.array_equal(maps < 1, ref_maps < 1), "shadow-map coverage differs"
+    covered = checks.map_coverage(ref_maps, maps)
+    assert covered, f"shadow-map coverage differs: {covered.summary()}"
     result = checks.shadow_maps(ref_maps, maps)
     assert result, result.summary()
 
@@ -58,10 +59,10 @@ def test_global_pass_fed_with_the_oracle_inputs(name, config_reference, renderer
     ref = config_reference(name)
     from hybridocc_gl import Inputs
     inp = Inputs.from_export(ref.inputs)
-    out = renderer().global_pass(inp, ref.buffers, inp.light_directions, inp.light_irradiance,
+    out = renderer(config=name).global_pass(inp, ref.buffers, inp.light_directions, inp.light_irradiance,
                                  maps=ref.inputs["shadow_maps"])
-    for layer in ("position", "visibility", "global"):
-        ref.assert_matches(out[layer], layer=layer, name=f"{name}-fed-{layer}")
+    for layer in ("position", "visibility", "global"):  # within the float32 bounds of hybridocc.oracle.fed
+        ref.assert_matches(out[layer], layer=layer, fed=True, name=f"{name}-fed-{layer}")
 
 
 @pytest.mark.parametrize("name", CONFIGS)
@@ -69,12 +70,13 @@ def test_local_pass_and_combination_fed_with_the_oracle_inputs(name, config_refe
     ref = config_reference(name)
     from hybridocc_gl import Inputs
     inp = Inputs.from_export(ref.inputs)
-    r = renderer()
+    r = renderer(config=name)
     ao_raw = r.ssao(inp, ref["depth"])
     assert (ref["ao_raw"] < 1).sum() > 20, "a trivial AO image would test nothing"
-    ref.assert_matches(ao_raw, layer="ao_raw", name=f"{name}-fed-ao_raw")
-    ref.assert_matches(r.filter(inp, ref["ao_raw"], ref["depth"]), layer="ao", name=f"{name}-fed-ao")
-    ref.assert_matches(r.combine(inp, ref["global"], ref["ao"]), layer="final", name=f"{name}-fed-final")
+    # the fed tolerances: exact (ao_raw, final; ao when K is a power of two, else a float32 bound)
+    ref.assert_matches(ao_raw, layer="ao_raw", fed=True, name=f"{name}-fed-ao_raw")
+    ref.assert_matches(r.filter(inp, ref["ao_raw"], ref["depth"]), layer="ao", fed=True, name=f"{name}-fed-ao")
+    ref.assert_matches(r.combine(inp, ref["global"], ref["ao"]), layer="final", fed=True, name=f"{name}-fed-final")
 
 
 @pytest.mark.parametrize("name", CONFIGS)
