@@ -7,7 +7,7 @@ from .._validate import check_int, check_optional_real, check_real, check_text
 from ..errors import ParameterError, SceneError
 from ..model.scene import concatenate_parts, mesh_part, normalize_or_up, vertex_normals
 # the rigid transforms live with the primitives they move (one definition); re-exported here
-from ..scenes.primitives import apply_affine, compose, rotation_matrix, translation_matrix
+from ..scenes.primitives import apply_affine, compose, rotation_matrix, translation_matrix  # noqa: F401
 
 DEFAULT_FPS = 24.0
 
@@ -289,14 +289,6 @@ def _check_motion(matrix, name, t):
     if not abs(det) > 1e-12 * max(float(np.abs(a).max()), 1e-300) ** 3:
         raise ParameterError(f"object {name!r} at t={t:g} s: motion matrix is singular (det {det:g})")
     return m
-
-
-def apply_affine(matrix, points):
-    """``matrix[:3, :3] p + matrix[:3, 3]`` for (V, 3) float64 points, summed left to right (no BLAS)."""
-    m = np.asarray(matrix, np.float64)
-    p = np.asarray(points, np.float64)
-    x, y, z = p[:, 0], p[:, 1], p[:, 2]
-    return np.stack([((m[i, 0] * x + m[i, 1] * y) + m[i, 2] * z) + m[i, 3] for i in range(3)], axis=1)
 
 
 def transform_normals(matrix, normals):

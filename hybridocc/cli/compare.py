@@ -2,7 +2,7 @@
 import os
 import warnings
 
-from ..errors import ParameterError, UninformativeReferenceWarning
+from ..errors import InputFileError, ParameterError, UninformativeReferenceWarning
 from ..io import read_json, write_json, write_png
 from ..io.atomic import check_output_file
 from ..formats.layers import load_layers
@@ -24,7 +24,10 @@ def _reference_planes(path):
     manifest = os.path.join(path, MANIFEST_NAME)
     if not (os.path.isdir(path) and os.path.isfile(manifest)):
         return None
-    camera = read_json(manifest).get("camera")
+    data = read_json(manifest)
+    if not isinstance(data, dict):
+        raise InputFileError(f"{manifest}: not a hybridocc manifest (a JSON object), got a JSON {type(data).__name__}")
+    camera = data.get("camera")
     if not isinstance(camera, dict) or "near" not in camera or "far" not in camera:
         return None
     return camera["near"], camera["far"]

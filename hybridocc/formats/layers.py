@@ -48,7 +48,11 @@ def load_layers(path):
             raise InputFileError(f"{path}: not a render output directory (no {EXR_NAME})")
         manifest = os.path.join(path, MANIFEST_NAME)
         if os.path.isfile(manifest):
-            settings = read_json(manifest).get("settings")
+            data = read_json(manifest)
+            if not isinstance(data, dict):
+                raise InputFileError(f"{manifest}: not a hybridocc manifest (a JSON object), got a JSON "
+                                     f"{type(data).__name__}")
+            settings = data.get("settings")
         return read_exr(exr), settings
     if not os.path.exists(path):
         raise InputFileError(f"{path}: no such file or directory")

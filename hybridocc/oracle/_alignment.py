@@ -10,14 +10,28 @@ against ``reference[p]`` (with p's threshold):
 * ``n(o)`` for o != 0 over the pixels at least R from every border, so that ``p + o`` is inside.
 
 The identity's region is the smaller one, so that every candidate pixel the identity counts is
-also counted, at ``p = q - o``, by every other offset: a lone wrong pixel cannot make an offset
-look better than the identity.  The candidate **looks shifted by o** when ``2 n(o) < n(0)`` for
-the offset with the smallest count (the nearest first on ties, as
-:func:`hybridocc.oracle._window_match.window_matches` orders them): another offset explains it
-at least twice as well as the identity.  Images smaller than ``4R + 1`` pixels in either
-direction have no identity region; the test is then skipped (``None``).
+also counted, at ``p = q - o``, by every other offset -- but not necessarily *over the
+threshold* there: where the image varies by less than the threshold per pixel (a ramp), a wrong
+candidate pixel read one pixel over may match its neighbour's reference, so an offset can count
+fewer pixels than the identity without any shift.  The candidate therefore **looks shifted by
+o** (:func:`looks_shifted`), for the offset with the smallest count (the nearest first on ties,
+as :func:`hybridocc.oracle._window_match.window_matches` orders them), when both
+
+* ``2 n(o) < n(0)``: it explains the candidate at least twice as well as the identity, and
+* ``n(0) - n(o) > max_failing_fraction * P``, P the pixels of the image: it explains more
+  pixels than the failing allowance forgives anyway.
+
+Images smaller than ``4R + 1`` pixels in either direction have no identity region; the test is
+then skipped (``None``).
 """
-__all__ = ["alignment_counts", "offsets"]
+__all__ = ["alignment_counts", "looks_shifted", "offsets"]
+
+
+def looks_shifted(alignment, allowed):
+    """Whether ``alignment`` (of :func:`alignment_counts`) says the candidate is shifted, ``allowed``
+    being the failing allowance in pixels (``max_failing_fraction * P``)."""
+    explained = alignment["identity"] - alignment["best"]
+    return 2 * alignment["best"] < alignment["identity"] and explained > allowed
 
 
 def offsets(radius):

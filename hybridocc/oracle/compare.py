@@ -3,8 +3,9 @@
 Contract (docs/oracle.md, "Comparing"):
 
 * :func:`compare(image_true, image_test, ...) <compare>` takes two (H, W) or (H, W, C) arrays
-  of the same shape and dtype (float32 for every float layer hybridocc writes; integer and
-  bool layers are compared as exact numbers), ``image_true`` being the reference, and returns
+  of the same shape and dtype (float32 for every float layer hybridocc writes; float16/32/64
+  only; integer and bool layers are compared as numbers, in float64, so integers beyond 2**53
+  in magnitude are refused), ``image_true`` being the reference, and returns
   a :class:`Comparison`: pass/fail and the figures -- max and mean absolute error, RMSE and
   relative RMSE, PSNR and SSIM (scikit-image, with the data range stated), the largest ULP
   distance, the fraction of pixels over the threshold, and the fraction that still fails
@@ -24,21 +25,29 @@ Contract (docs/oracle.md, "Comparing"):
   pixels over the threshold when the candidate is read at every offset o, ``|o| <= R`` (each
   axis): ``n(0)`` over the pixels at least 2R from the borders, ``n(o)`` over those at least R
   from them (:mod:`hybridocc.oracle._alignment`).  The candidate **looks shifted by o** when
-  the smallest ``n(o)``, o != 0, is less than half ``n(0)``: another offset explains it at
-  least twice as well as the identity.  Skipped below 4R + 1 pixels in either direction.
+  the smallest ``n(o)``, o != 0, is less than half ``n(0)`` and ``n(0) - n(o)`` exceeds the
+  failing allowance ``max_failing_fraction * H * W``: another offset explains it at least
+  twice as well as the identity, and explains more pixels than the allowance forgives (on a
+  smooth image an offset may hide a few wrong pixels).  Skipped below 4R + 1 pixels in either
+  direction.
 * **Over-threshold cap** ``max_over_threshold_fraction`` (None: none): at most this fraction of
   the pixels may be over the threshold *before* the position tolerance, which bounds what it
   may forgive (a sub-pixel displacement that no single offset explains, such as a scale).
 * The image **passes** when the fraction of failing pixels is at most
   ``max_failing_fraction``, the candidate holds no NaN or Inf, it does not look shifted, and
   the over-threshold fraction is within its cap.
-* **Depth in view depth**: with ``layer="depth"`` and ``near_far=(n, f)`` (the reference
-  camera's planes), both NDC depths d are compared as view depth ``z = n f / (f - d (f - n))``
-  (docs/spec.md; d is taken as at most 1, so z <= f), the threshold is ``max_abs + max_rel z``,
+* **Depth in view depth**: a tolerance with ``view_depth=True`` (the ``depth`` default) needs
+  ``layer="depth"`` and ``near_far=(n, f)`` (the reference camera's planes), else
+  ParameterError; both NDC depths d are compared as view depth ``z = n f / (f - d (f - n))``
+  (docs/spec.md; d is taken as at most 1, so z <= f), the threshold is ``max_abs + max_rel z +
+  NDC_STEPS dz`` (``dz = 2**-24 z**2 (f - n) / (n f)``, one NDC step: :mod:`._view_depth`),
   and whether a pixel is background (d == 1), beyond the far plane (d > 1) or neither must be
-  the same in both (a second, exact channel of the test).  The figures are then in view-depth
-  units; ULP distances stay those of the NDC values.  Without ``near_far`` the depth layer is
-  compared in NDC with :data:`NDC_DEPTH_TOLERANCE`, and the summary says so.
+  the same in both (a second, exact channel of the test, which no ULP tolerance rescues).  A
+  NaN or Inf candidate fails.  The figures are then in view-depth units; ULP distances stay
+  those of the NDC values.  Only the bare default without ``near_far`` falls back to NDC, with
+  :data:`NDC_DEPTH_TOLERANCE`, and the summary says so; a tolerance without ``view_depth`` is
+  applied to the NDC values (``near_far`` is then unused, as for other layers, where it is
+  only validated).
 * **Uninformative reference**: ``Comparison.uninformative`` is a sentence (None otherwise) when
   the image holding the reference's most common pixel value everywhere would be over the
   threshold on fewer than :data:`UNINFORMATIVE_FRACTION` (1 %) of the pixels: such a reference
@@ -75,12 +84,13 @@ import numpy as np
 
 from .._validate import check_bool, check_int, check_optional_int, check_optional_real, check_real
 from ..errors import NonFiniteError, ParameterError
-from ._alignment import alignment_counts
-from ._view_depth import check_near_far, depth_test_arrays, view_depth
+from ._alignment import alignment_counts, looks_shifted
+from ._ulp import FLOAT_SIGNED, key_distance, ordered_keys, ulp_distance
+from ._view_depth import NDC_STEPS, check_near_far, depth_test_arrays, view_depth
 from ._window_match import window_matches
 from .pictures import heat_map
 
-__all__ = ["Tolerance", "DEFAULT_TOLERANCES", "NDC_DEPTH_TOLERANCE", "UNINFORMATIVE_FRACTION", "default_tolerance",
+__all__ = ["Tolerance", "DEFAULT_TOLERANCES", "NDC_DEPTH_TOLERANCE", "NDC_STEPS", "UNINFORMATIVE_FRACTION", "default_tolerance",
            "Comparison", "NonFiniteError", "compare", "ulp_distance", "view_depth", "diff_image"]
 
 #: SSIM settings of Wang et al. 2004 (scikit-image's recommendation to match the paper)
@@ -156,6 +166,10 @@ class Tolerance:
         tolerance; None = no cap.
     shift_test : bool
         Run the alignment test (fail a candidate that looks shifted).
+    view_depth : bool
+        The threshold is in view depth (the ``depth`` layer with ``near_far``; a resolution term
+        is added, :data:`NDC_STEPS`); :func:`compare` refuses it
+        without ``near_far`` or for another layer.  False: in the values as stored.
     """
 
     max_abs: float = 0.0
@@ -166,6 +180,7 @@ class Tolerance:
     data_range: float | str | None = None
     max_over_threshold_fraction: float | None = None
     shift_test: bool = True
+    view_depth: bool = False
 
     def __post_init__(self):
         for name in ("max_abs", "max_rel"):
@@ -179,6 +194,7 @@ class Tolerance:
         object.__setattr__(self, "max_over_threshold_fraction", check_optional_real(
             "max_over_threshold_fraction", self.max_over_threshold_fraction, 0.0, 1.0))
         object.__setattr__(self, "shift_test", check_bool("shift_test", self.shift_test))
+        object.__setattr__(self, "view_depth", check_bool("view_depth", self.view_depth))
 
     def replace(self, **changes):
         """A copy with some fields changed (None values are ignored)."""
@@ -189,6 +205,8 @@ class Tolerance:
         text = f"|error| <= {self.max_abs:g}"
         if self.max_rel:
             text += f" + {self.max_rel:g} |reference|"
+        if self.view_depth:
+            text += f" + {NDC_STEPS} NDC steps, in view depth"
         if self.max_ulp is not None:
             text += f" or <= {self.max_ulp} ULP"
         text += f", position tolerance {self.position_tolerance}"
@@ -203,7 +221,7 @@ class Tolerance:
 #: (docs/oracle.md, "Default tolerances", says where each number comes from).
 _EDGES = dict(position_tolerance=1, max_failing_fraction=0.001, max_over_threshold_fraction=0.01)
 DEFAULT_TOLERANCES = {
-    "depth": Tolerance(max_rel=1e-3, **_EDGES),  # view depth: compare(..., near_far=(near, far))
+    "depth": Tolerance(max_rel=1e-3, view_depth=True, **_EDGES),  # compare(..., near_far=(near, far))
     "triangle_id": Tolerance(**_EDGES),
     "normal": Tolerance(max_abs=0.02, **_EDGES),
     "albedo": Tolerance(max_abs=1e-3, **_EDGES),
@@ -237,50 +255,6 @@ def default_tolerance(layer=None, *, ssao_samples=None):
     if layer == "ao_raw" and ssao_samples is not None:
         tolerance = tolerance.replace(max_abs=2.0 / check_int("ssao_samples", ssao_samples, 1))
     return tolerance
-
-
-# --------------------------------------------------------------------------------------------
-# ULP distance
-# --------------------------------------------------------------------------------------------
-
-_SIGNED = {2: np.int16, 4: np.int32, 8: np.int64}
-
-
-def _ordered_keys(values):
-    """int64 keys of float values, ordered like the values, -0.0 and +0.0 both 0.
-
-    The bit pattern read as a signed integer is sign-magnitude; the key is its two's
-    complement value, so consecutive floats get consecutive keys across zero.
-    """
-    values = np.ascontiguousarray(values)
-    bits = values.view(_SIGNED[values.dtype.itemsize]).astype(np.int64)
-    magnitude = bits & np.int64(2 ** (8 * values.dtype.itemsize - 1) - 1)
-    return np.where(bits < 0, -magnitude, magnitude)
-
-
-def _key_distance(ka, kb):
-    """|ka - kb| of int64 keys without overflow, as int64 (saturated at 2**63 - 1)."""
-    ua, ub = ka.astype(np.uint64), kb.astype(np.uint64)  # two's complement wrap: differences stay exact
-    distance = np.where(ka >= kb, ua - ub, ub - ua)
-    return np.minimum(distance, np.uint64(2**63 - 1)).astype(np.int64)
-
-
-def ulp_distance(image_true, image_test):
-    """Elementwise ULP distance of two float arrays of the same dtype (float16, 32 or 64).
-
-    Returns
-    -------
-    numpy.ndarray of int64, same shape
-        -0.0 and +0.0 are 0 apart, Inf is 1 above the largest finite value; float64
-        distances saturate at 2**63 - 1.  Elements where either value is NaN get -1.
-    """
-    a, b = np.asarray(image_true), np.asarray(image_test)
-    if a.dtype != b.dtype or a.dtype.kind != "f" or a.dtype.itemsize not in _SIGNED:
-        raise ParameterError(f"ulp_distance needs two float16/32/64 arrays of one dtype, got {a.dtype} and {b.dtype}")
-    if a.shape != b.shape:
-        raise ParameterError(f"ulp_distance: shapes {a.shape} and {b.shape} differ")
-    distance = _key_distance(_ordered_keys(a), _ordered_keys(b))
-    return np.where(np.isnan(a) | np.isnan(b), -1, distance)
 
 
 # --------------------------------------------------------------------------------------------
@@ -471,6 +445,8 @@ def _check_pair(image_true, image_test):
                 raise ParameterError(f"{what} is not an array ({exc})") from None
         if image.dtype.kind not in "biuf":
             raise ParameterError(f"{what} must be a real numeric array, got dtype {image.dtype}")
+        if image.dtype.kind == "f" and image.dtype.itemsize not in FLOAT_SIGNED:
+            raise ParameterError(f"{what} has dtype {image.dtype}: float16, float32 or float64 only")
         if image.ndim not in (2, 3) or image.shape[0] < 1 or image.shape[1] < 1 or (
                 image.ndim == 3 and image.shape[2] < 1):
             raise ParameterError(f"{what} must be a non-empty (H, W) or (H, W, C) array, got shape {image.shape}")
@@ -485,6 +461,11 @@ def _check_pair(image_true, image_test):
         bad = ~np.isfinite(a)
         first = [tuple(int(v) for v in p[:2]) for p in np.argwhere(bad)[:MAX_POSITIONS]]
         raise ParameterError(f"the reference holds {int(bad.sum())} NaN or Inf values (first at {_positions(first)})")
+    for what, image in (("reference", a), ("candidate", b)):  # integers are compared through float64
+        if image.dtype.kind in "iu" and image.dtype.itemsize == 8 and image.size and (
+                int(image.max()) > 2**53 or int(image.min()) < -2**53):
+            raise ParameterError(f"the {what} holds integers beyond 2**53 in magnitude, which float64 (the "
+                                 f"comparison's arithmetic) cannot hold exactly")
     return a, b
 
 
@@ -501,13 +482,11 @@ def _nonfinite_report(b3):
 def _test_space(a3, b3, tol, near_far):
     """(fa, fb, threshold, keys, channels): the arrays the test runs on, float64 (H, W, C'),
     ULP keys to match, and the channels the figures are taken over."""
-    keys = (_ordered_keys(a3), _ordered_keys(b3)) if a3.dtype.kind == "f" else None
+    keys = (ordered_keys(a3), ordered_keys(b3)) if a3.dtype.kind == "f" else None
     if near_far is None:
         fa, fb = a3.astype(np.float64), b3.astype(np.float64)
         return fa, fb, tol.max_abs + tol.max_rel * np.abs(fa), keys, slice(None)
-    fa, fb, threshold = depth_test_arrays(a3, b3, tol.max_abs, tol.max_rel, *near_far)
-    if keys is not None:  # ULP distances are those of the NDC values, for both channels
-        keys = tuple(np.concatenate([k, k], axis=2) for k in keys)
+    fa, fb, threshold, keys = depth_test_arrays(a3, b3, tol.max_abs, tol.max_rel, *near_far, keys=keys)
     return fa, fb, threshold, keys, slice(0, 1)
 
 
@@ -550,7 +529,8 @@ max_over_threshold_fraction, shift_test
         K of the reference, for the default ``ao_raw`` threshold 2 / K.
     near_far : (float, float), optional
         The reference camera's near and far planes, 0 < near < far: with ``layer="depth"``
-        the depths are compared in view depth (module docstring); ignored for other layers.
+        the depths are compared in view depth (module docstring); validated, then unused, for
+        other layers.
     nonfinite : {"error", "fail"}
         What a NaN or Inf in the candidate does: raise :class:`NonFiniteError` (default), or
         fail those pixels.
@@ -571,16 +551,20 @@ max_over_threshold_fraction, shift_test
     if tolerance is not None and not isinstance(tolerance, Tolerance):
         raise ParameterError(f"tolerance must be a hybridocc.oracle.compare.Tolerance, got {type(tolerance).__name__}")
     planes = None if near_far is None else check_near_far(near_far)
-    depth_space = None if layer != "depth" else ("ndc" if planes is None else "view")
     if tolerance is not None:
         base = tolerance
-    elif depth_space == "ndc":
-        base = NDC_DEPTH_TOLERANCE
+    elif layer == "depth" and planes is None:
+        base = NDC_DEPTH_TOLERANCE  # the documented fallback: no planes, no view depth
     else:
         base = default_tolerance(layer, ssao_samples=ssao_samples)
     tol = base.replace(max_abs=max_abs, max_rel=max_rel, max_ulp=max_ulp, position_tolerance=position_tolerance,
                        max_failing_fraction=max_failing_fraction, data_range=data_range,
                        max_over_threshold_fraction=max_over_threshold_fraction, shift_test=shift_test)
+    if tol.view_depth and (layer != "depth" or planes is None):
+        raise ParameterError(f"the tolerance is in view depth (view_depth=True): it needs layer='depth' and "
+                             f"near_far=(near, far) of the reference's camera, got layer={layer!r}, "
+                             f"near_far={near_far!r} (an NDC test: NDC_DEPTH_TOLERANCE)")
+    depth_space = None if layer != "depth" else ("view" if tol.view_depth else "ndc")
     a, b = _check_pair(image_true, image_test)
     shape = a.shape
     a3 = a.reshape(shape[0], shape[1], -1)
@@ -603,7 +587,7 @@ max_over_threshold_fraction, shift_test
         with np.errstate(invalid="ignore"):
             ok = np.abs(cand - ref) <= thr  # NaN and Inf candidates compare False
         if use_ulp:
-            ok |= (_key_distance(key_ref, key_cand) <= tol.max_ulp) & np.isfinite(cand)
+            ok |= (key_distance(key_ref, key_cand) <= tol.max_ulp) & np.isfinite(cand)
         return ok.all(axis=2)
 
     pixel_ok = element_ok(fa, fb, threshold, *(keys or ()))
@@ -623,12 +607,12 @@ max_over_threshold_fraction, shift_test
     alignment = alignment_counts(fa, fb, threshold, max(d, 1), element_ok, keys if use_ulp else None) \
         if tol.shift_test else None
     shifted = None
-    if alignment is not None and 2 * alignment["best"] < alignment["identity"]:
+    if alignment is not None and looks_shifted(alignment, tol.max_failing_fraction * shape[0] * shape[1]):
         shifted = alignment["best_offset"]
     capped = tol.max_over_threshold_fraction is not None and over > tol.max_over_threshold_fraction * pixels
     passed = failing <= tol.max_failing_fraction * pixels and nf["pixels"] == 0 and shifted is None and not capped
 
-    ga, gb, gthr = fa[..., channels], fb[..., channels], threshold[..., channels]
+    ga, gb = fa[..., channels], fb[..., channels]
     finite = np.isfinite(gb)
     with np.errstate(invalid="ignore", over="ignore"):
         err = np.where(finite, np.abs(gb - ga), np.inf)
@@ -661,7 +645,7 @@ max_over_threshold_fraction, shift_test
         psnr, ssim = _psnr_ssim(ga.reshape(figure_shape), gb.reshape(figure_shape), data_range_value)
     max_ulp_value = None
     if keys is not None:
-        distances = _key_distance(keys[0][..., channels], keys[1][..., channels])[finite]
+        distances = key_distance(keys[0][..., channels], keys[1][..., channels])[finite]
         max_ulp_value = int(distances.max()) if distances.size else None
     positions = [(int(r), int(c)) for r, c in np.argwhere(failing_mask)[:MAX_POSITIONS]]
     return Comparison(

@@ -23,7 +23,11 @@ Contract (docs/oracle.md, "Fed stages"):
 
   N lights, K SSAO samples, T the dither tile; ``sum_l E_l`` the largest channel of the summed
   irradiance; rho the smallest share of the lights' summed luminance that reaches a covered
-  pixel (``sum_l Y_l max(0, n.d_l) / sum_l Y_l``); n, f the camera planes, r the longest
+  pixel that any light reaches (``sum_l Y_l max(0, n.d_l) / sum_l Y_l`` over the pixels where it
+  is > 0; a pixel that no light reaches has visibility exactly 1, by definition, which the
+  threshold holds), floored at :data:`WEIGHT_FLOOR_MIN` so that one grazing pixel does not
+  loosen the whole image (docs/oracle.md: beneath it, a pixel's bound exceeds the threshold, and
+  it counts against the failing share); n, f the camera planes, r the longest
   view-space vector of the frustum (``f sqrt(1 + 1/P00^2 + 1/P11^2)``).  Position tolerance 0
   everywhere.  The failing share (:data:`FLIP_FRACTION`) is for single tests -- a shadow
   lookup, an SSAO sample -- that float32 rounding moves across a texel edge or a threshold.
@@ -42,7 +46,8 @@ from ..colour import luminance
 from ..errors import ParameterError
 from .compare import Tolerance, default_tolerance
 
-__all__ = ["UNIT_ROUNDOFF", "DIVISION_ROUNDINGS", "FLIP_FRACTION", "FED_LAYERS", "gamma", "fed_tolerance",
+__all__ = ["UNIT_ROUNDOFF", "DIVISION_ROUNDINGS", "FLIP_FRACTION", "WEIGHT_FLOOR_MIN", "FED_LAYERS", "gamma",
+           "fed_tolerance",
            "fed_parameters", "fed_tolerance_of"]
 
 #: u, the unit roundoff of float32 (round to nearest)
@@ -51,6 +56,8 @@ UNIT_ROUNDOFF = 2.0**-24
 DIVISION_ROUNDINGS = 5
 #: share of pixels a fed stage may fail by a single flipped test (docs/oracle.md: measured at most 1.3e-5)
 FLIP_FRACTION = 1e-4
+#: the smallest rho the visibility bound uses: 10 u / rho is then at most 6e-4 (the default is 0.02)
+WEIGHT_FLOOR_MIN = 1e-3
 #: the layers with a fed tolerance of their own, and the parameters each needs
 FED_LAYERS = {
     "final": (),
@@ -91,7 +98,8 @@ def fed_tolerance(layer, *, lights=None, irradiance_sum=None, weight_floor=None,
     irradiance_sum : float >= 0
         The largest channel of ``sum_l E_l``.
     weight_floor : float in (0, 1]
-        rho: the smallest ``sum_l Y_l max(0, n.d_l) / sum_l Y_l`` over the covered pixels.
+        rho: the smallest ``sum_l Y_l max(0, n.d_l) / sum_l Y_l`` over the covered pixels where it
+        is > 0; a smaller rho than :data:`WEIGHT_FLOOR_MIN` is taken as that.
     ssao_samples, ssao_tile : int
         K and T.
     near, far, view_radius, eye_max : float > 0 (eye_max >= 0)
@@ -120,7 +128,7 @@ def fed_tolerance(layer, *, lights=None, irradiance_sum=None, weight_floor=None,
                          max_failing_fraction=FLIP_FRACTION)
     if layer == "visibility":
         n = check_int("lights", lights, 1)
-        rho = check_real("weight_floor", weight_floor, 0.0, 1.0, lo_open=True)
+        rho = max(check_real("weight_floor", weight_floor, 0.0, 1.0, lo_open=True), WEIGHT_FLOOR_MIN)
         return Tolerance(max_abs=10 * u / rho, max_rel=gamma(2 * (n + 1) + div + 1),
                          max_failing_fraction=FLIP_FRACTION)
     # position
@@ -148,7 +156,8 @@ def _parts(source):
 
 
 def _weight_floor(buffers, camera, lights):
-    """rho of :func:`fed_tolerance`, in float64 from the reference's normal and position layers."""
+    """rho of :func:`fed_tolerance`, in float64 from the reference's normal and position layers, over
+    the covered pixels that some light reaches (1 when there are none: every pixel is exact)."""
     covered = buffers["triangle_id"] >= 0
     if not covered.any():
         return 1.0
@@ -161,7 +170,8 @@ def _weight_floor(buffers, camera, lights):
     for direction, weight in zip(np.asarray(lights.directions, np.float64), weights):
         reached += weight * np.maximum(normal @ direction, 0.0)
     total = float(weights.sum())
-    return float(reached.min() / total) if total > 0 else 1.0
+    lit = reached[reached > 0]
+    return float(lit.min() / total) if total > 0 and lit.size else 1.0
 
 
 def fed_parameters(source, layer=None):

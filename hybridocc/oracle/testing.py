@@ -505,6 +505,9 @@ def _matches(candidate, reference, layer, artifacts_dir, name, tolerance, fed, t
         tolerance_overrides.setdefault("ssao_samples", _ssao_samples(reference))
     if layer == "depth":
         tolerance_overrides.setdefault("near_far", _near_far(reference))
+        if fed and tolerance_overrides["near_far"] is None:
+            raise ParameterError("fed=True compares 'depth' in view depth, which needs the reference camera's "
+                                 "planes: give a Reference, Export or RenderResult, or near_far=(near, far)")
     comparison = compare(ref, cand, layer=layer, tolerance=tolerance, nonfinite="fail", **tolerance_overrides)
     _warn_uninformative(comparison, reference, layer, stacklevel)
     if comparison:

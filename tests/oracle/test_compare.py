@@ -383,3 +383,25 @@ def test_cli_bad_input_exits_2(render_dirs, capsys, candidate, extra, message):
     assert cli([str(render_dirs / "ref"), str(render_dirs / candidate), *extra]) == 2
     err = capsys.readouterr().err
     assert err.startswith("hybridocc: error:") and message in err
+
+
+@pytest.mark.parametrize("extra", [["--layer", "depth"], ["--layer", "final", "--near-far", "1", "10"]])
+def test_cli_a_manifest_that_is_not_an_object_exits_2(render_dirs, tmp_path, capsys, extra):
+    import shutil
+
+    ref = tmp_path / "ref"
+    shutil.copytree(render_dirs / "ref", ref)
+    (ref / "manifest.json").write_text("[1, 2]")
+    assert cli([str(ref), str(render_dirs / "ref"), *extra]) == 2
+    err = capsys.readouterr().err
+    assert "manifest.json: not a hybridocc manifest (a JSON object), got a JSON list" in err
+
+
+def test_the_cli_reads_no_planes_from_a_manifest_that_is_not_an_object(tmp_path):
+    """The CLI reads REF's layers first (above); its planes reader refuses the same on its own."""
+    import hybridocc.cli.compare as command
+    from hybridocc.errors import InputFileError
+
+    (tmp_path / "manifest.json").write_text('"camera"')
+    with pytest.raises(InputFileError, match="not a hybridocc manifest .* a JSON str"):
+        command._reference_planes(tmp_path)

@@ -48,7 +48,7 @@ def test_alignment_counts_are_those_of_every_offset_counted_by_hand():
     a = rng.random((11, 13, 2))
     b = moved(a, 1, -1) + rng.normal(0, 0.02, a.shape)
     b[rng.random(a.shape[:2]) < 0.1] = 3.0
-    result = compare(a, b, max_abs=0.05, position_tolerance=1, max_failing_fraction=1.0)
+    result = compare(a, b, max_abs=0.05, position_tolerance=1, max_failing_fraction=0.05)
     h, w = a.shape[:2]
 
     def over(p, q):
@@ -190,9 +190,138 @@ def test_a_constant_reference_is_flagged_and_a_real_ao_is_not():
     assert "single value 1" in compare(small_ao, small_ao, layer="ao").uninformative
 
 
-def test_the_warning_class_is_a_hybridocc_warning():
+def test_the_helper_warns_on_a_constant_reference_and_not_on_an_informative_one(default_small, tmp_path):
+    from hybridocc.testing import assert_matches_reference
+
+    ones = np.ones((48, 64), F32)
+    with pytest.warns(UninformativeReferenceWarning, match="'ao' is uninformative: it takes the single value 1"):
+        assert_matches_reference(ones.copy(), ones, layer="ao", artifacts_dir=tmp_path)
+    ao = default_small["ao"]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", UninformativeReferenceWarning)
+        assert assert_matches_reference(ao.copy(), ao, layer="ao", artifacts_dir=tmp_path)
     assert issubclass(UninformativeReferenceWarning, ho.HybridoccWarning)
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        warnings.warn("x", UninformativeReferenceWarning)
-    assert caught[0].category is UninformativeReferenceWarning
+
+
+# ------------------------------------------------------------ review round (issue 26)
+
+
+def ramp(lo, hi, channels=1):
+    image = np.tile(np.linspace(lo, hi, 64, dtype=F32), (48, 1))
+    return image if channels == 1 else np.repeat(image[..., None], channels, axis=2)
+
+
+@pytest.mark.parametrize("wrong", [[(20, 30, 1.25)], [(10, 10, 1.25), (30, 40, 1.4), (40, 50, 1.1)]])
+@pytest.mark.parametrize("layer, image, unit", [("ao", ramp(0.3, 0.9), 0.02), ("global", ramp(1, 1.5, 3), 0.01),
+                                                ("final", ramp(1, 2, 3), 0.02)])
+def test_wrong_pixels_on_a_ramp_within_the_allowance_do_not_look_shifted(layer, image, unit, wrong):
+    """Each ramp rises by under half its layer's threshold per column; a pixel wrong by 1.1 to 1.4
+    thresholds, read one column over, matches its neighbour's reference, so the offset counts
+    fewer pixels than the identity: the failing allowance, not a shift, decides."""
+    cand = image.copy()
+    for r, c, times in wrong:
+        cand[r, c] = cand[r, c] + F32(times * unit) if layer == "ao" else cand[r, c] * F32(1 + times * unit)
+    result = compare(image, cand, layer=layer)
+    assert result and result.shifted is None, result.summary()
+    assert result.over_threshold == len(wrong) and result.failing <= len(wrong)
+    assert 2 * result.alignment["best"] < result.alignment["identity"]  # what the former rule called a shift
+    # (a shift of the ramp itself is within the threshold everywhere: the same image, to the test)
+
+
+def test_a_band_of_shifted_columns_under_the_cap_passes_as_documented():
+    """docs/oracle.md: a partial shift is bounded only by the 1 % cap (what /tmp/r6 measured)."""
+    rng = np.random.default_rng(1)
+    ref = np.zeros((72, 96, 3), F32)
+    for _ in range(12):
+        r, c, h, w = rng.integers(0, 72), rng.integers(0, 96), rng.integers(4, 20), rng.integers(4, 20)
+        ref[r:r + h, c:c + w] = rng.random(3)
+    cand = ref.copy()
+    cand[:, 84:] = moved(ref, 0, 1)[:, 84:]
+    result = compare(ref, cand, layer="final")
+    assert result and result.shifted is None and result.over_threshold_fraction < 0.01
+
+
+def test_a_view_depth_tolerance_needs_the_planes_and_the_bare_default_falls_back_to_ndc(tmp_path):
+    from hybridocc.oracle.compare import NDC_DEPTH_TOLERANCE, default_tolerance
+    from hybridocc.oracle.fed import fed_tolerance_of
+    from hybridocc.testing import assert_matches_reference
+
+    ref = np.linspace(0.9, 0.99, 48 * 64, dtype=F32).reshape(48, 64)
+    cand = (ref + F32(9e-4)).astype(F32)  # within 1e-3 of |d|, not within NDC's 5e-4
+    assert default_tolerance("depth").view_depth and not NDC_DEPTH_TOLERANCE.view_depth
+    for tolerance in (default_tolerance("depth"), fed_tolerance_of({"depth": ref}, "depth")):
+        with pytest.raises(ParameterError, match=r"view depth.*near_far"):
+            compare(ref, cand, layer="depth", tolerance=tolerance)
+    with pytest.raises(ParameterError, match="layer='depth'"):
+        compare(ref, cand, layer="final", tolerance=default_tolerance("depth"), near_far=(1, 10))
+    with pytest.raises(ParameterError, match="fed=True compares 'depth' in view depth.*near_far"):
+        assert_matches_reference(cand, {"depth": ref}, layer="depth", fed=True, artifacts_dir=tmp_path)
+    bare = compare(ref, cand, layer="depth")
+    assert not bare and bare.depth_space == "ndc" and bare.tolerance == NDC_DEPTH_TOLERANCE
+    assert "depth compared in NDC: no near_far given" in bare.summary()
+    viewed = compare(ref, cand, layer="depth", near_far=(1.0, 10.0))
+    assert viewed.depth_space == "view" and "in view depth" in viewed.tolerance.describe()
+
+
+def ndc_steps(d, k):
+    for _ in range(k):
+        d = np.nextafter(d, F32(0))
+    return d
+
+
+@pytest.mark.parametrize("near, far", [(0.1, 1000.0), (1.0, 10.0)])
+def test_view_depth_never_asks_for_less_than_float32_ndc_resolves(near, far):
+    z = np.linspace(near * 1.5, far * 0.9, 48 * 64).reshape(48, 64)
+    ref = ndc_of(z, near, far)
+    for k in (1, 2, 4, 8):
+        result = compare(ref, ndc_steps(ref, k), layer="depth", near_far=(near, far))
+        assert result and result.over_threshold == 0, (k, result.summary())
+    shifted = compare(ref, moved(ref, 0, 1), layer="depth", near_far=(near, far))
+    assert not shifted and shifted.shifted == (0, 1)
+    wrong = compare(ref, ndc_of(z * 1.01, near, far), layer="depth", near_far=(near, far))
+    assert not wrong and wrong.failing >= 0.9 * wrong.pixels, wrong.summary()
+
+
+def test_ulp_keys_never_rescue_the_pixel_kind():
+    ref = np.full((8, 8), 0.5, F32)
+    ref[4, 4] = 1.0  # background
+    cand = ref.copy()
+    cand[4, 4] = np.nextafter(F32(1), F32(0))  # scene, 1 ULP in front of the far plane
+    exact = dict(near_far=(1.0, 10.0), position_tolerance=0, max_failing_fraction=0)
+    result = compare(ref, cand, layer="depth", max_ulp=1, **exact)
+    assert not result and result.failing_positions == [(4, 4)], result.summary()
+    assert result.max_ulp == 1  # the figure stays the NDC values' distance
+    ref[4, 4] = cand[4, 4] = 0.75
+    cand[4, 4] = np.nextafter(cand[4, 4], F32(1))
+    assert compare(ref, cand, layer="depth", max_ulp=1, max_rel=0.0, **exact)  # within the kind, ULP still matches
+
+
+def test_a_non_finite_depth_candidate_fails_and_stays_out_of_the_figures():
+    ref = np.full((8, 8), 1.5, F32)  # beyond the far plane: an Inf candidate must not become z = f
+    ref[:4] = 0.5
+    cand = ref.copy()
+    cand[6, 6] = np.inf
+    cand[1, 1] = np.nan
+    result = compare(ref, cand, layer="depth", near_far=(1.0, 10.0), nonfinite="fail")
+    assert not result and result.failing_positions == [(1, 1), (6, 6)]
+    assert result.nonfinite["pixels"] == 2 and result.max_abs_error == 0.0
+
+
+@pytest.mark.parametrize("ref, kwargs, message", [
+    (np.full((8, 8, 2), 0.5, F32), dict(layer="depth", near_far=(1, 10)), r"\(H, W\) or \(H, W, 1\)"),
+    (np.zeros((8, 8), np.longdouble), {}, "float16, float32 or float64 only"),
+    (np.full((8, 8), 2**60, np.int64), {}, r"beyond 2\*\*53"),
+    (np.full((8, 8), 2**63, np.uint64), {}, r"beyond 2\*\*53"),
+    (np.zeros((8, 8), F32), dict(layer="final", near_far=(2.0, 1.0)), "far"),  # validated for every layer
+])
+def test_more_bad_input_is_refused(ref, kwargs, message):
+    with pytest.raises(ParameterError, match=message):
+        compare(ref, ref.copy(), **kwargs)
+
+
+def test_integers_up_to_2_53_are_compared_exactly():
+    ref = np.full((8, 8), 2**53, np.int64)
+    cand = ref.copy()
+    cand[3, 3] -= 1
+    result = compare(ref, cand, position_tolerance=0)
+    assert not result and result.failing_positions == [(3, 3)]

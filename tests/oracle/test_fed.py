@@ -14,9 +14,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hybridocc.errors import ParameterError
+from hybridocc.errors import ParameterError, UninformativeReferenceWarning
 from hybridocc.oracle.compare import default_tolerance
-from hybridocc.oracle.fed import FED_LAYERS, FLIP_FRACTION, fed_tolerance, fed_tolerance_of, gamma
+from hybridocc.oracle.fed import (FED_LAYERS, FLIP_FRACTION, UNIT_ROUNDOFF, WEIGHT_FLOOR_MIN, fed_parameters,
+                                  fed_tolerance, fed_tolerance_of, gamma)
 from hybridocc.testing import ReferenceMismatch, assert_matches_reference, reference
 
 EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "gpu_oracle_test"
@@ -248,3 +249,35 @@ def test_fed_tolerances_of_other_layers_and_bad_input(small, tmp_path):
     small.assert_matches(nudged, layer="ao", fed=True, max_ulp=3)
     with pytest.raises(ReferenceMismatch):
         assert_matches_reference(nudged, small, layer="ao", fed=True, artifacts_dir=tmp_path)
+
+
+def _two_pixel_source(normals, irradiance=((1.0, 1.0, 1.0),), directions=((0.0, 1.0, 0.0),)):
+    """A reference of covered pixels at the origin, seen from (0, 0, 5), with the given lights."""
+    from types import SimpleNamespace as NS
+
+    n = len(normals)
+    camera = NS(eye=(0.0, 0.0, 5.0), near=1.0, far=10.0, projection_matrix=np.eye(4))
+    return NS(settings=NS(ssao_samples=16, ssao_tile=4), camera=camera,
+              lights=NS(irradiance=np.array(irradiance), directions=np.array(directions)),
+              buffers={"triangle_id": np.arange(n), "normal": np.array(normals, np.float32),
+                       "position": np.zeros((n, 3), np.float32), "visibility": np.ones(n, np.float32)[None]})
+
+
+def test_a_pixel_no_light_reaches_is_left_out_of_rho():
+    """One light from above; the second pixel faces away from it (w = 0: visibility is 1 by
+    definition, spec.md step 5) and must not make rho 0."""
+    source = _two_pixel_source([[0, 0.6, 0.8], [0, -0.6, 0.8]])
+    assert fed_parameters(source, "visibility")["weight_floor"] == pytest.approx(0.6)
+    tol = fed_tolerance_of(source, "visibility")
+    assert tol.max_abs == pytest.approx(10 * UNIT_ROUNDOFF / 0.6)
+    assert fed_parameters(_two_pixel_source([[0, -1, 0]]), "visibility")["weight_floor"] == 1.0  # no pixel lit
+    ones = source.buffers["visibility"]
+    with pytest.warns(UninformativeReferenceWarning):  # (a constant reference: here, on purpose)
+        assert assert_matches_reference(ones.copy(), {"visibility": ones}, layer="visibility", tolerance=tol)
+
+
+def test_a_tiny_rho_is_floored():
+    grazing = _two_pixel_source([[0, 1e-9, 1.0], [0, 1, 0]])
+    rho = fed_parameters(grazing, "visibility")["weight_floor"]
+    assert 0 < rho < WEIGHT_FLOOR_MIN
+    assert fed_tolerance_of(grazing, "visibility").max_abs == 10 * UNIT_ROUNDOFF / WEIGHT_FLOOR_MIN <= 6e-4

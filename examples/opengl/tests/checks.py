@@ -32,6 +32,18 @@ def coverage(ref_ids, ids):
                    max_abs=0, position_tolerance=0, max_failing_fraction=0)
 
 
+def stacked(maps, separator):
+    """(L, R, R) maps as one (L (R + 1) - 1, R) image, each map below the previous one with a row
+    of ``separator`` between them: a value no texel holds, so that the position tolerance cannot
+    match a texel of one map with a texel of the next (the separator rows match themselves,
+    L - 1 rows of L (R + 1) - 1)."""
+    maps = np.asarray(maps)
+    r = maps.shape[-1]
+    out = np.full((maps.shape[0], r + 1, r), separator, maps.dtype)
+    out[:, :r] = maps
+    return out.reshape(-1, r)[:-1]
+
+
 def map_coverage(ref_maps, maps):
     """Comparison of the maps' covered texels (depth < 1), exact but for texels within one texel
     of a covered edge of the reference.  The GPU transforms the vertices in float32 and the
@@ -39,15 +51,15 @@ def map_coverage(ref_maps, maps):
     by one subpixel and flip a texel centre that lies that close to an edge (measured: 1 texel of
     655 360 on default-40l-b16-k12, light 39, texel (29, 125)); a hole or a culled face is not
     near an edge."""
-    r = ref_maps.shape[-1]
-    return compare((np.asarray(ref_maps) < 1).astype(np.uint8).reshape(-1, r),
-                   (np.asarray(maps) < 1).astype(np.uint8).reshape(-1, r),
+    return compare(stacked((np.asarray(ref_maps) < 1).astype(np.uint8), 2),
+                   stacked((np.asarray(maps) < 1).astype(np.uint8), 2),
                    max_abs=0, position_tolerance=1, max_failing_fraction=0)
 
 
 def shadow_maps(ref_maps, maps):
-    r = ref_maps.shape[-1]
-    return compare(ref_maps.reshape(-1, r), np.ascontiguousarray(maps).reshape(-1, r), **SHADOW_MAP_TOLERANCE)
+    """Every map at SHADOW_MAP_TOLERANCE, as one image (:func:`stacked`; depths are in [0, 1],
+    the separator is 2)."""
+    return compare(stacked(ref_maps, 2.0), stacked(np.ascontiguousarray(maps), 2.0), **SHADOW_MAP_TOLERANCE)
 
 
 def lights(ref_irradiance, irradiance):
@@ -104,4 +116,4 @@ def failing(results):
 
 
 __all__ = ["FED_LAYERS", "IMAGE_LAYERS", "all_layers", "coverage", "failing", "fed_layers", "fed_outputs", "hybridocc",
-           "layer", "lights", "map_coverage", "near_far", "shadow_maps"]
+           "layer", "lights", "map_coverage", "stacked", "near_far", "shadow_maps"]
