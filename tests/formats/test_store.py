@@ -180,6 +180,7 @@ def test_compare_takes_store_entries(store, capsys):
     assert parse_entry_reference(str(store.root)) is None and parse_entry_reference("no/such#x") is None
 
 
+@pytest.mark.filterwarnings("ignore::hybridocc.errors.UninformativeReferenceWarning")  # a trivial reference on purpose
 def test_reference_from_store_serves_the_testing_helpers(store, tmp_path):
     ref = reference_from_store(store.root, scene="plane", method="export", artifacts_dir=tmp_path)
     assert ref.inputs["ssao_kernel"].shape == (4, 3) and ref["ao"].shape == (24, 32)

@@ -58,6 +58,7 @@ def test_overrides_and_mappings(sphere, tmp_path):
                                  shift_test=False, max_over_threshold_fraction=1, artifacts_dir=tmp_path)
 
 
+@pytest.mark.filterwarnings("ignore::hybridocc.errors.UninformativeReferenceWarning")  # a trivial reference on purpose
 def test_ao_raw_tolerance_follows_the_references_sample_count(sphere, tmp_path):
     assert sphere.settings.ssao_samples == 8
     candidate = sphere["ao_raw"].copy()
@@ -68,6 +69,7 @@ def test_ao_raw_tolerance_follows_the_references_sample_count(sphere, tmp_path):
                                  artifacts_dir=tmp_path)  # a bare array: K = 16 assumed
 
 
+@pytest.mark.filterwarnings("ignore::hybridocc.errors.UninformativeReferenceWarning")  # a trivial reference on purpose
 def test_other_dtypes_get_npz_artifacts(tmp_path):
     ref = np.zeros((4, 4))
     with pytest.raises(ReferenceMismatch):
@@ -217,11 +219,11 @@ def _uninformative_layers(ref):
 
 @pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.slow) if n == "default" else n
                                   for n in CONFIGURATIONS])
-def test_every_preset_exercises_every_layer_it_does_not_declare_trivial(name, cache):
+def test_every_preset_exercises_every_layer_it_does_not_declare_trivial(name, tmp_path):
     """AO below 1, shadows, ids and silhouettes on enough pixels that a constant candidate fails
     every layer's default check by ten times its allowance; a layer trivial by design (the
     unoccluded plane) is declared, with its reason, in CONFIGURATIONS."""
-    ref = reference(name, cache_dir=cache)
+    ref = reference(name, cache_dir=tmp_path)  # its own cache: other tests here tamper with theirs
     declared = set(CONFIGURATIONS[name].get("trivial", {}))
     assert _uninformative_layers(ref) == declared, {n: _constant_candidate_share(ref, n) for n in ref.buffers}
     covered = (ref["triangle_id"] >= 0).mean()
