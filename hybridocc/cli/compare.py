@@ -1,33 +1,17 @@
 """``hybridocc compare REF CANDIDATE``: the figures of every layer; exit 0 pass, 1 fail, 2 bad input."""
-import os
 import warnings
 
-from ..errors import InputFileError, ParameterError, UninformativeReferenceWarning
-from ..io import read_json, write_json, write_png
+from ..errors import ParameterError, UninformativeReferenceWarning
+from ..io import write_json, write_png
 from ..io.atomic import check_output_file
 from ..formats.layers import load_layers
-from ..formats.manifest import MANIFEST_NAME
-from ..formats.store import parse_entry_reference
 from ..oracle.compare import compare
 from ._commands import COMMANDS
 
 
-def _reference_planes(path):
-    """(near, far) of the camera in REF's manifest.json (a directory or store entry), or None."""
-    path = os.fspath(path)
-    if not os.path.exists(path):
-        entry = parse_entry_reference(path)
-        if entry is None:
-            return None
-        store, key, query = entry
-        path = os.fspath(store.lookup(key, **query).path)
-    manifest = os.path.join(path, MANIFEST_NAME)
-    if not (os.path.isdir(path) and os.path.isfile(manifest)):
-        return None
-    data = read_json(manifest)
-    if not isinstance(data, dict):
-        raise InputFileError(f"{manifest}: not a hybridocc manifest (a JSON object), got a JSON {type(data).__name__}")
-    camera = data.get("camera")
+def _planes(manifest):
+    """(near, far) of the camera in REF's manifest.json, or None."""
+    camera = manifest.get("camera") if isinstance(manifest, dict) else None
     if not isinstance(camera, dict) or "near" not in camera or "far" not in camera:
         return None
     return camera["near"], camera["far"]
@@ -99,7 +83,7 @@ def run(args):
     """
     if args.json:  # before any work: a FIFO, a device, a link or a folder there is refused, never replaced
         check_output_file(args.json, "--json file")
-    ref_layers, settings = load_layers(args.reference)
+    ref_layers, manifest = load_layers(args.reference)
     cand_layers, _ = load_layers(args.candidate)
     names = args.layer or ["final"]
     if "all" in names:
@@ -124,8 +108,9 @@ def run(args):
     if args.diff:
         for name in names:
             check_output_file(_output_name(args.diff, name, len(names) > 1), "--diff file")
+    settings = manifest.get("settings") if manifest is not None else None
     samples = settings.get("ssao_samples") if isinstance(settings, dict) else None
-    planes = args.near_far if args.near_far is not None else _reference_planes(args.reference)
+    planes = args.near_far if args.near_far is not None else _planes(manifest)
     results = []
     for name, reference, candidate in pairs:
         results.append(compare(reference, candidate, layer=name, max_abs=args.max_abs, max_rel=args.max_rel,

@@ -32,11 +32,11 @@ def load_layers(path):
     -------
     layers : dict of str to numpy.ndarray
         For a .npy file the single key is None.
-    settings : dict or None
-        The ``settings`` of the directory's ``manifest.json``, if there is one.
+    manifest : dict or None
+        The directory's ``manifest.json`` (its ``settings``, ``camera``, ...), if there is one.
     """
     path = os.fspath(path)
-    settings = None
+    manifest = None
     if not os.path.exists(path):  # a store entry, STORE#KEY or STORE#name=value,... (docs/sweep.md)
         entry = parse_entry_reference(path)
         if entry is not None:
@@ -46,14 +46,13 @@ def load_layers(path):
         exr = os.path.join(path, EXR_NAME)
         if not os.path.isfile(exr):
             raise InputFileError(f"{path}: not a render output directory (no {EXR_NAME})")
-        manifest = os.path.join(path, MANIFEST_NAME)
-        if os.path.isfile(manifest):
-            data = read_json(manifest)
-            if not isinstance(data, dict):
-                raise InputFileError(f"{manifest}: not a hybridocc manifest (a JSON object), got a JSON "
-                                     f"{type(data).__name__}")
-            settings = data.get("settings")
-        return read_exr(exr), settings
+        manifest_file = os.path.join(path, MANIFEST_NAME)
+        if os.path.isfile(manifest_file):
+            manifest = read_json(manifest_file)
+            if not isinstance(manifest, dict):
+                raise InputFileError(f"{manifest_file}: not a hybridocc manifest (a JSON object), got a JSON "
+                                     f"{type(manifest).__name__}")
+        return read_exr(exr), manifest
     if not os.path.exists(path):
         raise InputFileError(f"{path}: no such file or directory")
     check_input_file(path, "layers file")  # a FIFO would block the read forever, /dev/zero read forever

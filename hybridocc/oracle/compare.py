@@ -607,7 +607,7 @@ max_over_threshold_fraction, shift_test
     alignment = alignment_counts(fa, fb, threshold, max(d, 1), element_ok, keys if use_ulp else None) \
         if tol.shift_test else None
     shifted = None
-    if alignment is not None and looks_shifted(alignment, tol.max_failing_fraction * shape[0] * shape[1]):
+    if alignment is not None and looks_shifted(alignment, tol.max_failing_fraction * pixels):
         shifted = alignment["best_offset"]
     capped = tol.max_over_threshold_fraction is not None and over > tol.max_over_threshold_fraction * pixels
     passed = failing <= tol.max_failing_fraction * pixels and nf["pixels"] == 0 and shifted is None and not capped

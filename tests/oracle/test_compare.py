@@ -395,13 +395,3 @@ def test_cli_a_manifest_that_is_not_an_object_exits_2(render_dirs, tmp_path, cap
     assert cli([str(ref), str(render_dirs / "ref"), *extra]) == 2
     err = capsys.readouterr().err
     assert "manifest.json: not a hybridocc manifest (a JSON object), got a JSON list" in err
-
-
-def test_the_cli_reads_no_planes_from_a_manifest_that_is_not_an_object(tmp_path):
-    """The CLI reads REF's layers first (above); its planes reader refuses the same on its own."""
-    import hybridocc.cli.compare as command
-    from hybridocc.errors import InputFileError
-
-    (tmp_path / "manifest.json").write_text('"camera"')
-    with pytest.raises(InputFileError, match="not a hybridocc manifest .* a JSON str"):
-        command._reference_planes(tmp_path)
