@@ -13,7 +13,7 @@ $(VENV)/.installed: pyproject.toml | $(BIN)/python
 	touch $@
 
 $(VENV)/.installed-test: pyproject.toml | $(BIN)/python
-	$(BIN)/python -m pip install --quiet -e '.[test,truth,dist,gl]'
+	$(BIN)/python -m pip install --quiet -e '.[test,truth,dist,gl,s3]'
 	touch $@
 
 demo: $(VENV)/.installed  ## render the built-in default scene into out/render/

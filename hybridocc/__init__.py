@@ -26,6 +26,7 @@ _EXPORTS = {
                      "iter_render_animation", "load_mesh_sequence", "render_animation"], "animation"),
     **dict.fromkeys(["HybridoccError", "InputFileError", "ParameterError", "ProbeError", "ResourceError",
                      "SceneError", "NonFiniteError", "TruthDependencyError", "DistDependencyError",
+                     "StoreDependencyError", "StoreAccessError",
                      "HybridoccWarning", "UninformativeReferenceWarning"], "errors"),
     "write_animation": "formats.animation", "load_export": "formats.export", "read_render": "formats.render",
     "write_render": "formats.render", "write_truth": "formats.truth",

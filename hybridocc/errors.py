@@ -39,6 +39,17 @@ class DistDependencyError(HybridoccError):
     """Dask (the ``dist`` extra) is not installed."""
 
 
+class StoreAccessError(InputFileError):
+    """An object store could not be reached or answered with an error other than a refusal (no
+    network, throttling, a 5xx): perhaps passing, so a sweep tries the entry again (``retryable``)."""
+
+    retryable = True
+
+
+class StoreDependencyError(HybridoccError):
+    """A store URL whose fsspec backend is not installed (the ``s3`` or ``gcs`` extra)."""
+
+
 class HybridoccWarning(UserWarning):
     """Input that renders, but to an image that is empty for a reason the user should know: no
     pixel covered, or a light list that is black.  The command line prints it as one line,

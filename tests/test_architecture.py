@@ -14,7 +14,7 @@ ROOT = Path(hybridocc.__file__).resolve().parent
 # trimesh and scipy too: required, but a render of a cached built-in scene needs neither trimesh nor scipy.sparse
 # (about 0.9 s of start-up; Numba itself imports scipy.linalg)
 LAZY_ALLOWED = {"embreex", "skimage", "matplotlib", "tqdm", "OpenEXR", "importlib", "dask", "distributed", "cv2",
-                "trimesh", "scipy"}
+                "trimesh", "scipy", "fsspec"}
 
 
 def test_import_linter_contracts_are_kept():

@@ -12,7 +12,7 @@ import numpy as np
 from ..errors import InputFileError
 from ..io import check_input_file, read_exr, read_json
 from .manifest import EXR_NAME, MANIFEST_NAME
-from .store import parse_entry_reference
+from .store_location import parse_entry_reference
 
 __all__ = ["load_layers", "read_npy"]
 

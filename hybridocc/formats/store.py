@@ -34,236 +34,29 @@ Layout of a store directory ``STORE``::
 Every problem with the caller's input (an unknown key, an ambiguous lookup, a directory that is
 not a store) raises a :class:`~hybridocc.errors.HybridoccError` subclass.
 """
-import hashlib
 import json
 import os
 import secrets
 import shutil
 import socket
-import time
 from pathlib import Path
 
 from ..errors import InputFileError, ParameterError
-from ..io import check_input_file, file_digest, read_exr, read_json, write_json
-from ..io.atomic import fsync_dir, write_bytes_atomic
-from ..pipeline import RenderSettings
-from ..truth import TruthSettings
-from .export import load_export
+from ..io import check_input_file, file_digest, read_json, write_json
+from ..io.atomic import fsync_dir, pid_alive, write_bytes_atomic
+from .store_entry import (ENTRIES_DIR, ENTRY_FORMAT, ENTRY_NAME, INDEX_FIELDS, MARKER_NAME, PARAMETER_ALIASES,
+                          POINT_PARAMETERS, REQUIRED_FILES, STORE_FORMAT, STORE_FORMAT_VERSION, StoreEntry,
+                          canonical_json, check_store_marker, entry_key, entry_problem, index_record, is_key, now_utc,
+                          parse_index_lines)
 
-__all__ = ["STORE_FORMAT", "STORE_FORMAT_VERSION", "ENTRY_NAME", "Store", "StoreEntry", "entry_key",
-           "canonical_json", "parse_entry_reference", "PARAMETER_ALIASES"]
+__all__ = ["STORE_FORMAT", "STORE_FORMAT_VERSION", "ENTRY_NAME", "ENTRY_FORMAT", "MARKER_NAME", "ENTRIES_DIR",
+           "REQUIRED_FILES", "POINT_PARAMETERS", "INDEX_FIELDS", "PARAMETER_ALIASES", "INDEX_NAME", "STAGING_DIR",
+           "Store", "StoreEntry", "entry_key", "canonical_json", "entry_problem", "index_record", "local_root",
+           "describe_matches", "how_to_produce"]
 
-STORE_FORMAT = "hybridocc-store"
-STORE_FORMAT_VERSION = 1
-MARKER_NAME = "store.json"
 INDEX_NAME = "index.jsonl"
-ENTRIES_DIR = "entries"
 STAGING_DIR = "staging"
-ENTRY_NAME = "entry.json"
-ENTRY_FORMAT = "hybridocc-store-entry"
 MIN_PREFIX = 8
-#: the files every entry of a method holds (an export's arrays besides: those its oracle.json lists)
-REQUIRED_FILES = {"render": ("buffers.exr", "final.png", "manifest.json"),
-                  "truth": ("buffers.exr", "truth_extra.exr", "final.png", "manifest.json"),
-                  "export": ("buffers.exr", "final.png", "manifest.json", "oracle.json")}
-#: parameters of an entry that are not settings fields (the rest must equal the key's settings)
-POINT_PARAMETERS = ("method", "scene", "probe", "probe_layout", "frame", "shadow_maps")
-#: the fields of an index line that must equal its entry's (what lookups select on and report)
-INDEX_FIELDS = ("method", "parameters", "digests")
-#: spec axis names accepted in parameter lookups beside the settings field names
-PARAMETER_ALIASES = {"shadow_res": "shadow_resolution"}
-
-
-def canonical_json(obj):
-    """The canonical JSON text of ``obj``: sorted keys, no spaces, no NaN (what keys hash)."""
-    return json.dumps(obj, sort_keys=True, separators=(",", ":"), ensure_ascii=True, allow_nan=False)
-
-
-def entry_key(inputs):
-    """SHA-256 (64 lowercase hex digits) of :func:`canonical_json` of an entry's inputs."""
-    return hashlib.sha256(canonical_json(inputs).encode("ascii")).hexdigest()
-
-
-def _is_key(text):
-    return isinstance(text, str) and len(text) == 64 and all(c in "0123456789abcdef" for c in text)
-
-
-def _now_utc():
-    return time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
-
-
-def _pid_alive(pid):
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
-
-
-def _scene_problem(parameters, manifest_inputs):
-    """Why the scene the parameters name is not the one the manifest records ("" if it is)."""
-    wanted = parameters.get("scene")
-    scene = manifest_inputs.get("scene") if isinstance(manifest_inputs.get("scene"), dict) else {}
-    animation = manifest_inputs.get("animation")
-    if isinstance(animation, dict):  # a frame of a built-in animation
-        if animation.get("name") != wanted or animation.get("frame") != parameters.get("frame"):
-            return (f"its parameters name {wanted!r} frame {parameters.get('frame')!r}, manifest.json frame "
-                    f"{animation.get('frame')!r} of {animation.get('name')!r}")
-        return ""
-    source = scene.get("source")
-    if source == "array" and parameters.get("frame") is not None:
-        return ""  # a frame handed over as arrays (a truth or export of an animation): checked by its geometry digest
-    if isinstance(source, str) and source.startswith("builtin:"):
-        recorded = source.removeprefix("builtin:")
-    elif isinstance(source, str):  # a file: the spec names it relative to itself, the task absolutely
-        recorded, wanted = os.path.basename(source), os.path.basename(str(wanted))
-    else:
-        return "manifest.json records no scene source"
-    return "" if recorded == wanted else f"its parameters name scene {wanted!r}, manifest.json {recorded!r}"
-
-
-def entry_problem(path, meta):
-    """Why the entry at ``path`` with ``entry.json`` content ``meta`` does not describe itself
-    consistently, or "" when it does.  The files' bytes are checked by :meth:`Store.check`; this
-    checks what they say against the key's inputs (which hash to the key):
-
-    * the entry lists every file its method writes (:data:`REQUIRED_FILES`; an export also the
-      ``.npy`` and ``.bin`` of every array its ``oracle.json`` indexes);
-    * its parameters: the method, and every settings field equal to the inputs' (so a lookup by
-      ``lights=999`` cannot select an entry rendered with 4 lights), and the shadow-map selection;
-    * ``manifest.json``: the settings, camera, scene geometry and probe radiance digests of the
-      inputs, the scene the parameters name (built-in or animation name, or file name), and the
-      buffer digests of ``entry.json``; an export's ``oracle.json``: the ``array:NAME`` digests.
-    """
-    path = Path(path)
-    method, inputs, parameters = meta.get("method"), meta.get("inputs"), meta.get("parameters")
-    files, digests = meta.get("files"), meta.get("digests")
-    if not (isinstance(inputs, dict) and isinstance(parameters, dict) and isinstance(files, dict)
-            and isinstance(digests, dict) and isinstance(inputs.get("settings"), dict)):
-        return f"{ENTRY_NAME} lacks inputs, parameters, files or digests"
-    if method not in REQUIRED_FILES or inputs.get("method") != method or parameters.get("method") != method:
-        return f"{ENTRY_NAME} names method {method!r}, its inputs {inputs.get('method')!r}"
-    absent = [name for name in REQUIRED_FILES[method] if name not in files]
-    if absent:
-        return f"{ENTRY_NAME} lists no {', '.join(absent)}"
-    settings = {k: v for k, v in parameters.items() if k not in POINT_PARAMETERS}
-    if settings != inputs["settings"]:
-        differ = sorted(n for n in set(settings) | set(inputs["settings"]) if settings.get(n) != inputs["settings"].get(n))
-        return f"its parameters disagree with its inputs in {', '.join(differ)}"
-    if method == "export" and parameters.get("shadow_maps") != inputs.get("shadow_maps"):
-        return "its parameters disagree with its inputs in shadow_maps"
-    try:
-        manifest = json.loads((path / "manifest.json").read_bytes().decode("utf-8"))
-        recorded = {name: entry["sha256"] for name, entry in manifest["buffers"].items()}
-        agree = (all(manifest["settings"].get(n) == v for n, v in inputs["settings"].items())
-                 and manifest["camera"] == inputs["camera"]
-                 and manifest["inputs"]["scene"].get("geometry_sha256") == inputs["scene"]["geometry_sha256"]
-                 and manifest["inputs"]["probe"].get("radiance_sha256") == inputs["probe"]["radiance_sha256"])
-        scene = _scene_problem(parameters, manifest["inputs"])
-    except (OSError, ValueError, KeyError, TypeError, AttributeError) as exc:
-        return f"manifest.json unreadable ({exc})"
-    if not agree:
-        return "manifest.json records other settings, camera, scene or probe than the key's inputs"
-    if scene:
-        return scene
-    if recorded != {n: d for n, d in digests.items() if not n.startswith("array:")}:
-        return f"manifest.json records other buffer digests than {ENTRY_NAME}"
-    if method == "export":
-        try:
-            arrays = json.loads((path / "oracle.json").read_bytes().decode("utf-8"))["arrays"]
-            indexed = {f"array:{name}": entry["sha256"] for name, entry in arrays.items()}
-            listed = {entry[kind] for entry in arrays.values() for kind in ("npy", "bin")}
-        except (OSError, ValueError, KeyError, TypeError, AttributeError) as exc:
-            return f"oracle.json unreadable ({exc})"
-        if indexed != {n: d for n, d in digests.items() if n.startswith("array:")}:
-            return f"oracle.json records other array digests than {ENTRY_NAME}"
-        if not listed <= set(files):
-            return f"{ENTRY_NAME} lists no {', '.join(sorted(listed - set(files))[:3])}"
-    return ""
-
-
-class StoreEntry:
-    """One valid entry of a store: ``key``, ``path`` (its directory), ``meta`` (entry.json),
-    ``method``, ``parameters``, ``digests``; ``settings`` and ``outputs`` (the buffers, read on
-    first use) so that it serves wherever an export (:class:`hybridocc.formats.export.Export`) does in
-    :mod:`hybridocc.testing`; ``export`` (the Export of an entry of method ``export``)."""
-
-    def __init__(self, path, meta):
-        self.path = Path(path)
-        self.meta = meta
-        self._outputs = None
-
-    def __repr__(self):
-        return f"StoreEntry({self.key[:16]}, method={self.method!r}, path={str(self.path)!r})"
-
-    @property
-    def key(self):
-        return self.meta["key"]
-
-    @property
-    def method(self):
-        return self.meta["method"]
-
-    @property
-    def parameters(self):
-        return self.meta["parameters"]
-
-    @property
-    def digests(self):
-        return self.meta["digests"]
-
-    @property
-    def manifest(self):
-        return read_json(self.path / "manifest.json")
-
-    @property
-    def settings(self):
-        """The RenderSettings (render, export) or TruthSettings (truth) of the entry."""
-        settings = self.meta["task"]["settings"]
-        if self.method == "truth":
-            return TruthSettings(**settings)
-
-        return RenderSettings(**settings)
-
-    @property
-    def export(self):
-        if self.method != "export":
-            raise ParameterError(f"store entry {self.key[:16]} is a {self.method}, not an export")
-
-        return load_export(self.path)
-
-    @property
-    def outputs(self):
-        """Every buffer of the entry: buffers.exr's layers (and truth_extra.exr's, for a truth)."""
-        if self._outputs is None:
-            layers = read_exr(self.path / "buffers.exr")
-            extra = self.path / "truth_extra.exr"
-            if extra.is_file():
-                layers.update(read_exr(extra))
-            self._outputs = layers
-        return self._outputs
-
-    def __getitem__(self, layer):
-        return self.outputs[layer]
-
-
-def _coerce(value):
-    """A parameter value given as text (CLI, entry references) -> int, float, None, bool or str."""
-    if not isinstance(value, str):
-        return value
-    low = value.strip().lower()
-    if low in ("none", "null"):
-        return None
-    if low in ("true", "false"):
-        return low == "true"
-    for kind in (int, float):
-        try:
-            return kind(value)
-        except ValueError:
-            pass
-    return value
 
 
 def _matches(parameters, query):
@@ -279,12 +72,24 @@ def _matches(parameters, query):
     return True
 
 
+def local_root(location):
+    """The directory of a plain path or ``file://`` URL."""
+    text = os.fspath(location)
+    if isinstance(text, str) and text.lower().startswith("file://"):
+        text = text[len("file://"):]
+    return Path(text).absolute()
+
+
 class Store:
     """A store directory (module docstring).  ``Store(root)`` opens an existing store;
-    ``Store(root, create=True)`` creates it (with its parents) if missing."""
+    ``Store(root, create=True)`` creates it (with its parents) if missing; ``root`` may be a
+    ``file://`` URL.  ``cache_dir`` is for the signature that :class:`~hybridocc.formats.
+    object_store.ObjectStore` shares: a directory store reads its entries in place.  Any
+    location, URL or path: :func:`hybridocc.formats.store_location.open_store`."""
 
-    def __init__(self, root, *, create=False):
-        self.root = Path(os.fspath(root)).absolute()
+    def __init__(self, root, *, create=False, cache_dir=None):
+        self.root = local_root(root)
+        self.url = str(self.root)
         marker = self.root / MARKER_NAME
         if not marker.is_file():
             if not create:
@@ -300,20 +105,18 @@ class Store:
             # the marker last, and only if no other process created it meanwhile: a store with a
             # marker has its folders, and creators racing all read the one marker that won
             write_json(marker, {"format": STORE_FORMAT, "version": STORE_FORMAT_VERSION,
-                                "id": secrets.token_hex(16), "created_utc": _now_utc()}, exclusive=True)
+                                "id": secrets.token_hex(16), "created_utc": now_utc()}, exclusive=True)
 
-        meta = read_json(marker)
-        if not isinstance(meta, dict) or meta.get("format") != STORE_FORMAT:
-            raise InputFileError(f"{marker}: not a {STORE_FORMAT} marker")
-        if meta.get("version") != STORE_FORMAT_VERSION:
-            raise InputFileError(f"{marker}: store format version {meta.get('version')!r}, this hybridocc reads "
-                                 f"{STORE_FORMAT_VERSION}")
-        self.id = meta["id"]
+        self.id = check_store_marker(read_json(marker), marker)
 
     def __repr__(self):
         return f"Store({str(self.root)!r})"
 
     # ---------------------------------------------------------------- entries on disk
+
+    def where(self, key):
+        """Where the entry ``key`` is, as messages name it (its directory)."""
+        return self.path(key)
 
     def path(self, key):
         """Directory of the entry ``key`` (whether or not it exists)."""
@@ -322,7 +125,7 @@ class Store:
     def keys(self):
         """Keys of every entry directory (valid or not), sorted."""
         try:
-            return sorted(name for name in os.listdir(self.root / ENTRIES_DIR) if _is_key(name))
+            return sorted(name for name in os.listdir(self.root / ENTRIES_DIR) if is_key(name))
         except FileNotFoundError:
             return []
 
@@ -364,7 +167,7 @@ class Store:
     def resolve_key(self, text):
         """The full key of ``text``: a key, or a unique prefix of at least 8 hex digits."""
         text = str(text).strip().lower()
-        if _is_key(text):
+        if is_key(text):
             return text
         if len(text) < MIN_PREFIX or any(c not in "0123456789abcdef" for c in text):
             raise ParameterError(f"store key must be 64 hex digits or a prefix of at least {MIN_PREFIX}, got {text!r}")
@@ -378,7 +181,7 @@ class Store:
         key = self.resolve_key(key)
         status, reason = self.check(key)
         if status != "valid":
-            raise InputFileError(f"{self.path(key)}: store entry is {status} ({reason}); run the sweep again")
+            raise InputFileError(f"{self.where(key)}: store entry is {status} ({reason}); run the sweep again")
         return StoreEntry(self.path(key), self.read_meta(key))
 
     # ---------------------------------------------------------------- the index
@@ -396,17 +199,7 @@ class Store:
                 lines = handle.read().decode("utf-8", errors="replace").splitlines()
         except OSError as exc:
             raise InputFileError(f"store index {path}: cannot be read ({exc.strerror})") from None
-        kept, unparsed = [], 0
-        for line in lines:
-            try:
-                record = json.loads(line)
-            except ValueError:
-                record = None
-            if isinstance(record, dict) and _is_key(record.get("key")):
-                kept.append(line)
-            elif line.strip():
-                unparsed += 1  # a write cut short, or an edit
-        return kept, unparsed
+        return parse_index_lines(lines)
 
     def _index_lines(self):
         """The index as written: ``({key: record}, lines that do not parse)``, the last line of
@@ -427,6 +220,10 @@ class Store:
             return None
         return meta if isinstance(meta, dict) else None
 
+    def _entry_metas(self, keys):
+        """``{key: parsed entry.json or None}`` of ``keys`` (:meth:`_entry_meta` of each)."""
+        return {key: self._entry_meta(key) for key in keys}
+
     def index_state(self):
         """What the index says, checked against the entries: ``(records, stale, unparsed)``.
 
@@ -439,8 +236,9 @@ class Store:
         """
         lines, unparsed = self._index_lines()
         records, stale = {}, {}
+        metas = self._entry_metas(list(lines))
         for key, record in lines.items():
-            meta = self._entry_meta(key)
+            meta = metas[key]
             if meta is not None and any(record.get(f) != meta.get(f) for f in INDEX_FIELDS):
                 try:
                     stale[key] = index_record(meta)
@@ -535,15 +333,13 @@ class Store:
                     f"entr{'y' if len(stale) == 1 else 'ies'}, {', '.join(k[:16] for k in stale[:3])}: the entries' "
                     "own parameters were used; run the sweep again or Store.rebuild_index() to repair the index)")
         if not found:
-            raise ParameterError(f"{self.root}: no store entry matches {described}{note}")
+            raise ParameterError(f"{self.url}: no store entry matches {described}{note}; {how_to_produce(self.url, query)}")
         if len(found) > 1:
-            names = sorted({n for r in found for n, v in r["parameters"].items()
-                            if any(o["parameters"].get(n) != v for o in found)})
-            raise ParameterError(f"{self.root}: {len(found)} store entries match {described}; they differ in "
-                                 f"{', '.join(names)}")
+            raise ParameterError(f"{self.url}: {len(found)} store entries match {described}; "
+                                 + describe_matches(self.url, query, found))
         entry = self.entry(found[0]["key"])
         if not _matches(entry.parameters, query):  # the entry changed since the index was read
-            raise InputFileError(f"{entry.path}: the store entry's {ENTRY_NAME} does not match {described}; "
+            raise InputFileError(f"{self.where(entry.key)}: the store entry's {ENTRY_NAME} does not match {described}; "
                                  "run the sweep again")
         return entry
 
@@ -568,7 +364,7 @@ class Store:
             if len(parts) < 4 or parts[-3] != host or not parts[-2].isdigit():
                 continue
             pid = int(parts[-2])
-            if pid != os.getpid() and not _pid_alive(pid):
+            if pid != os.getpid() and not pid_alive(pid):
                 shutil.rmtree(self.root / STAGING_DIR / name, ignore_errors=True)
                 removed += 1
         return removed
@@ -599,7 +395,7 @@ class Store:
             meta = dict(meta, **writer(staging))
             meta["files"] = {name: file_digest(staging / name) for name in sorted(os.listdir(staging))
                              if not name.startswith(".")}
-            meta.update(format=ENTRY_FORMAT, key=key, written_utc=_now_utc())
+            meta.update(format=ENTRY_FORMAT, key=key, written_utc=now_utc())
             if entry_key(meta["inputs"]) != key:
                 raise ParameterError(f"entry inputs do not hash to the key {key[:16]}")
             write_json(staging / ENTRY_NAME, meta)  # last: a staging directory without it is never renamed
@@ -625,27 +421,50 @@ class Store:
             shutil.rmtree(staging, ignore_errors=True)
 
 
-def index_record(meta):
-    """The index line of an entry's meta (entry.json)."""
-    return {"key": meta["key"], "method": meta["method"], "parameters": meta["parameters"],
-            "digests": meta["digests"], "time_s": meta.get("time_s"), "worker": meta.get("worker"),
-            "written_utc": meta.get("written_utc"), "output_format_version": meta["inputs"].get("output_format_version")}
+def _selector_text(query):
+    return ",".join(f"{name}={_text_of(value)}" for name, value in query.items())
 
 
-def parse_entry_reference(text):
-    """``(Store, key or None, query)`` of ``STORE#KEY`` or ``STORE#name=value,name=value``; None
-    when ``text`` holds no ``#`` or the part before it is not a store directory."""
-    text = os.fspath(text)
-    root, sep, selector = text.rpartition("#")
-    if not sep or not os.path.isfile(os.path.join(root, MARKER_NAME)):
-        return None
-    store = Store(root)
-    if "=" not in selector:
-        return store, selector, {}
-    query = {}
-    for part in selector.split(","):
-        name, eq, value = part.partition("=")
-        if not eq or not name.strip():
-            raise ParameterError(f"store entry selector {selector!r}: expected name=value pairs separated by commas")
-        query[name.strip()] = _coerce(value.strip())
-    return store, None, query
+def _text_of(value):
+    """A parameter value as a selector writes it (what :func:`_coerce` reads back)."""
+    if value is None:
+        return "none"
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (list, tuple)):
+        return json.dumps(list(value), separators=(",", ":"))
+    return str(value)
+
+
+#: matches listed by an ambiguous lookup (the rest are counted)
+LISTED_MATCHES = 12
+
+
+def describe_matches(url, query, found):
+    """What tells the index records ``found`` (all matching ``query``) apart, one line each with
+    the selector that names it, and how to name one."""
+    names = sorted({n for r in found for n, v in r["parameters"].items()
+                    if any(o["parameters"].get(n) != v for o in found)})
+    lines = [f"they differ in {', '.join(names) or 'nothing but their inputs (scene or probe files)'}:"]
+    for record in found[:LISTED_MATCHES]:
+        extra = {n: record["parameters"].get(n) for n in names if n not in query}
+        nameable = names and not any(isinstance(v, (list, tuple, dict)) for v in {**query, **extra}.values())
+        # a selector splits on commas: a list value (shadow_maps=[0,1]) can only be named by key
+        selector = _selector_text(dict(query, **extra)) if nameable else record["key"][:16]
+        lines.append(f"  {record['key'][:16]}  {url}#{selector}")
+    if len(found) > LISTED_MATCHES:
+        lines.append(f"  ... and {len(found) - LISTED_MATCHES} more")
+    lines.append(f"name one by its key prefix ({url}#{found[0]['key'][:16]}) or add the parameters that tell it apart")
+    return "\n".join(lines)
+
+
+def how_to_produce(url, query):
+    """How to put the entry ``query`` describes into the store at ``url``: the sweep command and
+    a spec of one ``[[entries]]`` table holding the query's values (TOML; a value TOML cannot
+    write, such as None, is left to the spec's author)."""
+    lines = ["  [[entries]]"]
+    for name, value in query.items():
+        if value is not None and not isinstance(value, dict):
+            lines.append(f"  {name} = {json.dumps(list(value) if isinstance(value, tuple) else value)}")
+    return (f"produce it with `hybridocc sweep SPEC --out {url}` (docs/sweep.md), SPEC a TOML file holding:\n"
+            + "\n".join(lines))

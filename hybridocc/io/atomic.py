@@ -61,7 +61,7 @@ def is_temporary(name):
     return bool(_TEMP.fullmatch(name) or _STAGE.fullmatch(name))
 
 
-def _pid_alive(pid):
+def pid_alive(pid):
     if pid == os.getpid():
         return True
     try:
@@ -96,10 +96,10 @@ def remove_stale_temporaries(directory, *, files=True):
         match = _TEMP.fullmatch(name)
         stage = _STAGE.fullmatch(name)
         try:
-            if match and files and not _pid_alive(int(match["pid"])):
+            if match and files and not pid_alive(int(match["pid"])):
                 os.unlink(path)
                 removed.append(name)
-            elif stage and stage["host"] == _HOST and not _pid_alive(int(stage["pid"])):
+            elif stage and stage["host"] == _HOST and not pid_alive(int(stage["pid"])):
                 remove_tree(path)
                 removed.append(name)
         except OSError:

@@ -32,11 +32,12 @@ def one_line(error):
 def run_reporting(function, *args):
     """Run on a worker: ``(True, function(*args))``, or ``(False, one line, retry)`` when it
     raises -- ``retry`` False for a HybridoccError (a refusal of the entry, the same on every
-    try), True for anything else (a full disk, a lost file system: perhaps passing)."""
+    try) unless it is ``retryable`` (a StoreAccessError: an object store that did not answer),
+    True for anything else (a full disk, a lost file system: perhaps passing)."""
     try:
         return True, function(*args), False
     except Exception as exc:  # noqa: BLE001 - every failure of an entry is reported, none stops the sweep
-        return False, one_line(exc), not isinstance(exc, HybridoccError)
+        return False, one_line(exc), not isinstance(exc, HybridoccError) or getattr(exc, "retryable", False)
 
 
 def import_distributed():
@@ -122,15 +123,22 @@ class Cluster:
     def map_entries(self, function, entries, args, *, retries, on_done):
         """Run ``function(entry, *args)`` for each entry; retry a failure ``retries`` times.
 
+        Entries start in the order given (each is submitted with a Dask priority that falls
+        along the list; a retry keeps its entry's): pass them largest first
+        (:func:`hybridocc.sweep.planning.order_largest_first`).
         ``on_done(entry, value, attempts)`` is called for each success; returns the failures as
         ``(entry, one-line error, attempts)``.  A HybridoccError (the entry refused, e.g. too
         large for the worker's memory) is not retried: it would be refused again.
         """
         from distributed import as_completed
 
+        entries = list(entries)
+        rank = {id(entry): len(entries) - i for i, entry in enumerate(entries)}
+
         def submit(entry, attempt):
             name = f"hybridocc-{function.__name__}-{entry['key'][:16]}-{attempt}-{os.urandom(4).hex()}"
-            return self.client.submit(run_reporting, function, entry, *args, key=name, pure=False)
+            return self.client.submit(run_reporting, function, entry, *args, key=name, pure=False,
+                                      priority=rank[id(entry)])
 
         pending = {}
         for entry in entries:

@@ -4,7 +4,7 @@ key of :mod:`hybridocc.formats.store` (docs/sweep.md, "Keys").
 import json
 import math
 import os
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 
 from .._validate import check_text
@@ -50,15 +50,36 @@ TRUTH_BYTES_PER_PIXEL = 300
 TRUTH_BYTES_PER_RAY = 64
 
 
+#: seconds of one core per unit of an entry's work, for :func:`entry_cost` (fitted to entries at
+#: 320 x 240 -- default and fins scenes, 32 to 512 lights, 512^2 and 1024^2 maps, truths of both
+#: levels -- on the 2-core VM of docs/sweep.md with one Numba thread, to within about 30 %):
+#: per pixel of the sample grid (rasterising, SSAO filter, combining, writing)
+COST_PER_PIXEL = 1.0e-6
+#: per pixel and light (the global pass's shadow lookups)
+COST_PER_PIXEL_LIGHT = 0.8e-8
+#: per pixel and SSAO sample
+COST_PER_AO_SAMPLE = 7e-9
+#: per shadow-map texel and light (clearing, rendering into and reading a map)
+COST_PER_MAP_TEXEL = 9e-9
+#: per triangle and light (rasterising the scene into a shadow map)
+COST_PER_LIGHT_TRIANGLE = 3.6e-8
+#: per ray of a truth (Embree, shading)
+COST_PER_RAY = 1.4e-7
+#: per triangle of a truth's scene (building its ray-casting structure)
+COST_PER_BVH_TRIANGLE = 1.2e-6
+
+
 @dataclass(frozen=True)
 class Plan:
-    """``tasks`` (one per unique key, in spec order), ``keys`` (the key of each spec point) and
+    """``tasks`` (one per unique key, in spec order), ``keys`` (the key of each spec point),
     ``needs`` (per task, ``(memory, disk)``: the bytes it needs at its peak and writes beyond a
-    render's files, by :func:`entry_needs`)."""
+    render's files, by :func:`entry_needs`) and ``costs`` (per task, its estimated seconds on one
+    core, by :func:`entry_cost`: what :func:`order_largest_first` sorts by)."""
 
     tasks: tuple
     keys: tuple
     needs: tuple = ()
+    costs: tuple = ()
 
 
 class _Resolver:
@@ -127,11 +148,17 @@ def _text(point, name, default):
     return check_text(name, point.get(name, default))
 
 
+#: settings fields that hold a float: a spec's ``ssao_radius = 1`` is ``1.0`` (one key for one render)
+_FLOAT_FIELDS = {f.name for cls in (RenderSettings, TruthSettings) for f in fields(cls) if "float" in str(f.type)}
+
+
 def _settings_values(point, names):
     values = {}
     for name, value in point.items():
         name = PARAMETER_ALIASES.get(name, name)
         if name in names:
+            if name in _FLOAT_FIELDS and isinstance(value, int) and not isinstance(value, bool):
+                value = float(value)  # canonical JSON tells 1 from 1.0: the key must not
             values[name] = value
     if "size" in point:
         size = point["size"]
@@ -173,13 +200,51 @@ def entry_needs(method, settings, scene, camera, shadow_maps=None):
     return max(memory, 2 * maps), 2 * maps  # held with one copy while written; written as .npy and .bin
 
 
+def entry_cost(entry, triangles=0):
+    """Estimated seconds of one core for a planned entry (``{"key", "inputs", "task", ...}``,
+    a :attr:`Plan.tasks` item) whose scene has ``triangles`` triangles: a render or export
+    ``S^2 P (COST_PER_PIXEL + L COST_PER_PIXEL_LIGHT + K COST_PER_AO_SAMPLE) + L (R^2
+    COST_PER_MAP_TEXEL + T COST_PER_LIGHT_TRIANGLE)`` for P pixels, supersampling S, L lights,
+    K SSAO samples, R^2 shadow maps and T triangles; a truth ``P COST_PER_PIXEL + T
+    COST_PER_BVH_TRIANGLE`` plus ``COST_PER_RAY`` per ray: P L rays at level ``lights``, P x
+    samples x repeats at level ``probe`` (a ``tolerance`` may double the samples: the estimate is
+    of the first round).  For ordering entries, not a promise: the constants are fitted on one
+    machine (see :data:`COST_PER_PIXEL`)."""
+    task, camera = entry["task"], entry["inputs"]["camera"]
+    settings, pixels = task["settings"], int(camera["width"]) * int(camera["height"])
+    if task["method"] == "truth":
+        per_pixel = settings["lights"] if settings["level"] == "lights" else settings["samples"] * settings["repeats"]
+        rays = pixels * per_pixel
+        return pixels * COST_PER_PIXEL + triangles * COST_PER_BVH_TRIANGLE + rays * COST_PER_RAY
+    lights, samples = settings["lights"], pixels * settings.get("supersample", 1) ** 2
+    return (samples * (COST_PER_PIXEL + lights * COST_PER_PIXEL_LIGHT + settings["ssao_samples"] * COST_PER_AO_SAMPLE)
+            + lights * (settings["shadow_resolution"] ** 2 * COST_PER_MAP_TEXEL + triangles * COST_PER_LIGHT_TRIANGLE))
+
+
+def order_largest_first(tasks, costs=None):
+    """``tasks`` (planned entries, :attr:`Plan.tasks` items) as a new list, the largest estimated
+    cost first, entries of equal cost in their given order.
+
+    ``costs`` : mapping key -> estimated seconds (``dict(zip(keys, plan.costs))`` over the
+    plan's tasks, :func:`entry_cost` with each scene's triangle count); None, or a key it lacks:
+    :func:`entry_cost` of the task without its triangles.
+
+    Largest first, so that the last entries to start are the shortest and no worker sits idle
+    while another finishes a long one (longest processing time first: with exact times, within
+    4/3 of the best makespan, Graham 1969; these are estimates)."""
+    costs = {} if costs is None else costs
+    cost = [costs[t["key"]] if t["key"] in costs else entry_cost(t) for t in tasks]
+    order = sorted(range(len(tasks)), key=lambda i: -cost[i])  # stable: ties keep their order
+    return [tasks[i] for i in order]
+
+
 def plan(spec):
     """The entries of ``spec``: validates every point (settings, scenes, probes, frames) and
     computes its key.  Points with the same key (e.g. truths that differ only in a setting the
     truth does not read) become one entry.  Raises a HybridoccError naming the first bad point."""
 
     resolver = _Resolver(spec.base_dir)
-    tasks, keys, needs, seen = [], [], [], set()
+    tasks, keys, needs, costs, seen = [], [], [], [], set()
     for number, point in enumerate(spec.points, 1):
         where = f"entry {number} ({describe_point(point)})"
         try:
@@ -251,7 +316,8 @@ def plan(spec):
                 "probe_layout": layout, "settings": asdict(settings), "shadow_maps": shadow_maps}
         tasks.append(_json_round_trip({"key": key, "inputs": inputs, "parameters": parameters, "task": task}))
         needs.append(entry_needs(method, settings, scene, camera, shadow_maps))
-    return Plan(tuple(tasks), tuple(keys), tuple(needs))
+        costs.append(entry_cost(tasks[-1], scene.triangle_count))
+    return Plan(tuple(tasks), tuple(keys), tuple(needs), tuple(costs))
 
 
 def _json_round_trip(obj):

@@ -13,10 +13,12 @@ from pathlib import Path
 
 from .._validate import check_int
 from ..errors import HybridoccError, InputFileError
+from ..formats.object_store import ObjectStore, store_exists
 from ..formats.store import MARKER_NAME, Store, index_record
+from ..formats.store_location import is_store_url, open_store as open_location
 from .cluster import Cluster, entry_bar, import_distributed
 from .entry import execute_entry
-from .planning import describe_point, plan
+from .planning import describe_point, order_largest_first, plan
 from .spec import MAX_ENTRIES, Spec, check_entry_count, load_spec, parse_spec
 
 
@@ -82,9 +84,12 @@ def too_large(entry, need, memory, free_disk):
 
 
 def open_store(store):
-    """The existing store at ``store`` (a Store or a path), or None where none is yet."""
+    """The existing store at ``store`` (a Store, a path or an object-store URL), or None where
+    none is yet."""
     if isinstance(store, Store):
         return store
+    if is_store_url(store):
+        return ObjectStore(store) if store_exists(store) else None
     if not Path(os.fspath(store), MARKER_NAME).is_file():
         return None
     return Store(store)
@@ -94,6 +99,14 @@ def create_store(root):
     """Create the store ``root``; on failure (a full disk, a read-only folder) remove what this
     call created and raise InputFileError.  Returns ``(store, remove)``: ``remove()`` deletes
     what the creation added (the folders it made, or the names it added to an existing folder)."""
+    if is_store_url(root):  # an object store: nothing to create but its marker
+        store = open_location(root, create=True)
+
+        def forget():  # only the marker this call put, and only while the store holds nothing else
+            if store.created and store.entry_count() == 0:
+                store.remove_marker()
+
+        return store, forget
     root = Path(os.fspath(root)).absolute()
     top = None  # the outermost folder this call creates, if root is missing
     for folder in (root, *root.parents):
@@ -123,7 +136,10 @@ def create_store(root):
 
 
 def free_space(root):
-    """Free bytes on the file system of ``root`` (or of its nearest existing parent)."""
+    """Free bytes on the file system of ``root`` (or of its nearest existing parent); an object
+    store has no such limit (infinity)."""
+    if is_store_url(os.fspath(root)):
+        return float("inf")
     folder = Path(os.fspath(root)).absolute()
     while not folder.exists() and folder != folder.parent:
         folder = folder.parent
@@ -175,6 +191,7 @@ def run_sweep(spec, store, *, scheduler=None, client=None, workers=None, process
     except HybridoccError as exc:
         raise type(exc)(f"{origin}: {exc}" if origin else str(exc)) from None
     needs = dict(zip((entry["key"] for entry in planned.tasks), planned.needs))
+    costs = dict(zip((entry["key"] for entry in planned.tasks), planned.costs))
     existing = open_store(store)
     summary = SweepSummary(len(spec.points), len(planned.tasks), keys=planned.keys)
     todo = list(planned.tasks)
@@ -196,10 +213,13 @@ def run_sweep(spec, store, *, scheduler=None, client=None, workers=None, process
                 raise
             # an entry that cannot fit is a failure without a try: the render would refuse it on the worker
             summary.failures = [(e["key"], e["parameters"], refused[e["key"]], 0) for e in todo if refused[e["key"]]]
-            sent = [e for e in todo if not refused[e["key"]]]
+            # largest first: the last entries to finish are small ones, so the workers end together
+            sent = order_largest_first([e for e in todo if not refused[e["key"]]], costs)
             produce_entries(cluster, existing, sent, summary, retries, progress)
         failed = {key for key, _, _, _ in summary.failures}
         summary.redone = [k for k in summary.redone if k not in failed]
+    if isinstance(existing, ObjectStore):
+        existing.compact_index()  # this run's shards (one per entry) -> one; drops lines that do not parse
     summary.wall_s = time.perf_counter() - started
     return summary
 
@@ -238,7 +258,7 @@ def produce_entries(cluster, store, todo, summary, retries, progress):
                 bar.update(1)
 
         try:
-            failures = cluster.map_entries(execute_entry, todo, (os.fspath(store.root), cluster.numba_threads),
+            failures = cluster.map_entries(execute_entry, todo, (store.url, cluster.numba_threads),
                                            retries=retries, on_done=done)
         finally:
             if bar is not None:

@@ -7,7 +7,8 @@ from dataclasses import dataclass, field
 from .._validate import check_optional_int
 from ..errors import HybridoccError
 from ..formats.manifest import PNG_NAME
-from ..formats.store import INDEX_NAME, Store
+from ..formats.store import INDEX_NAME
+from ..formats.store_location import open_store
 from ..io import buffer_digest
 from ..oracle.reproducibility import png_pixels, stored_digests
 from .cluster import Cluster, entry_bar
@@ -126,7 +127,7 @@ def verify_store(store, *, sample=None, scheduler=None, client=None, workers=Non
     file changed together with its SHA-256 in ``entry.json`` still fails (the fresh render
     disagrees).  The index is checked against the entries (:func:`index_notes`).
     """
-    store = store if isinstance(store, Store) else Store(store)
+    store = open_store(store)
     keys = sample_keys(store.keys(), sample)
     notes = index_notes(store)
     cluster = Cluster(scheduler=scheduler, client=client, workers=workers, processes=processes,

@@ -258,7 +258,8 @@ def test_an_edited_index_line_does_not_select_the_wrong_entry(good_store, tmp_pa
     capsys.readouterr()
     assert main(["compare", f"{store.root}#scene=sphere,lights=999", f"{store.root}#scene=sphere,lights=4"]) == 2
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "no store entry matches scene='sphere', lights=999" in err
+    assert err.startswith("hybridocc: error: ") and "Traceback" not in err
+    assert "no store entry matches scene='sphere', lights=999" in err
     assert f"index.jsonl disagrees with entry.json of 1 entry, {key[:16]}" in err
     assert store.lookup(scene="sphere", lights=4).key == key  # the entry's own parameters are used
 

@@ -11,7 +11,8 @@ import hybridocc as ho
 from hybridocc.cli import main
 from hybridocc.errors import InputFileError, ParameterError
 from hybridocc.io import file_digest, read_exr
-from hybridocc.formats.store import ENTRY_NAME, Store, parse_entry_reference
+from hybridocc.formats.store import ENTRY_NAME, Store
+from hybridocc.formats.store_location import parse_entry_reference
 from hybridocc.sweep import execute_entry, parse_spec, plan
 from hybridocc.testing import reference_from_store
 
@@ -176,7 +177,13 @@ def test_compare_takes_store_entries(store, capsys):
     assert main(["compare", f"{store.root}#scene=sphere,lights=2", f"{store.root}#scene=sphere,lights=3"]) == 1
     assert main(["compare", f"{store.root}#scene=sphere", f"{store.root}#{key}"]) == 2
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "2 store entries match" in err
+    assert "2 store entries match scene='sphere'; they differ in lights:" in err
+    # each match is listed with a selector that names it alone, and that selector works
+    listed = [line.split()[1] for line in err.splitlines() if line.startswith("  ")]
+    assert sorted(listed) == sorted(f"{store.root}#scene=sphere,lights={n}" for n in (2, 3))
+    for selector in listed:
+        found, key_of, query = parse_entry_reference(selector)
+        assert found.lookup(**query).parameters["lights"] == query["lights"]
     assert parse_entry_reference(str(store.root)) is None and parse_entry_reference("no/such#x") is None
 
 
@@ -403,3 +410,40 @@ def test_an_index_that_is_not_a_file_is_one_line(tmp_path, store):
         with pytest.raises(InputFileError, match=r"store index .*index.jsonl: is a directory, not a file") as info:
             call()
         assert "\n" not in str(info.value)
+
+
+def test_store_locations_file_urls_and_missing_backends(store, tmp_path):
+    from hybridocc.errors import StoreDependencyError
+    from hybridocc.formats.store_location import is_store_url, open_store
+
+    # a file:// URL and a plain path are the same directory store
+    assert not is_store_url(str(store.root)) and not is_store_url(f"file://{store.root}")
+    assert is_store_url("s3://bucket/refs") and is_store_url("memory://refs")
+    same = open_store(f"file://{store.root}")
+    assert type(same) is type(store) and same.id == store.id and same.keys() == store.keys()
+    # an object store whose fsspec backend is not installed says which extra brings it
+    with pytest.raises(StoreDependencyError, match=r"hybridocc\[gcs\]"):
+        open_store("gs://bucket/refs")
+    with pytest.raises(ParameterError, match="nosuchprotocol"):
+        open_store("nosuchprotocol://bucket/refs")
+    # an object-store URL holding no store is refused, and nothing is created there
+    with pytest.raises(InputFileError, match="not a hybridocc store"):
+        open_store("memory://no-store-here")
+    import fsspec
+    assert not fsspec.filesystem("memory").exists("/no-store-here/store.json")
+
+
+def test_a_missing_entry_says_how_to_produce_it(store, tmp_path):
+    from hybridocc.sweep.planning import plan
+    from hybridocc.sweep.spec import parse_spec
+    import tomllib
+
+    query = {"scene": "sphere", "lights": 7, "shadow_res": 64, "method": "render"}
+    with pytest.raises(ParameterError, match="no store entry matches") as caught:
+        store.lookup(**query)
+    message = str(caught.value)
+    assert f"hybridocc sweep SPEC --out {store.root}" in message
+    spec_text = "\n".join(line[2:] for line in message.split("holding:\n", 1)[1].splitlines())
+    (entry,) = plan(parse_spec(tomllib.loads(spec_text))).tasks  # the spec it gives is one valid point ...
+    wanted = {"shadow_resolution" if n == "shadow_res" else n: v for n, v in query.items()}
+    assert {n: entry["parameters"][n] for n in wanted} == wanted  # ... which is the entry asked for
