@@ -37,9 +37,14 @@ def add_parser(subparsers):
                     "or nearly so gets a warning.  Tolerances default to "
                     "the layer's (docs/oracle.md); the options override them.  Exit status: 0 if every layer "
                     "passes, 1 if any fails, 2 on bad input (missing files or layers, sizes or dtypes that "
-                    "differ, NaN or Inf in the candidate unless --nonfinite fail).")
+                    "differ, NaN or Inf in the candidate unless --nonfinite fail).  A store entry is read, and checked "
+                    "against the SHA-256s of its entry.json, never rendered.")
     parser.add_argument("reference", metavar="REF", help="reference: directory with buffers.exr, .exr, .npy, or a "
-                                                         "store entry STORE#KEY or STORE#name=value,...")
+                                                         "store entry STORE#KEY or STORE#name=value,..., STORE a store "
+                                                         "directory or URL (s3://bucket/refs: read through "
+                                                         "$HYBRIDOCC_STORE_CACHE, else "
+                                                         "$XDG_CACHE_HOME/hybridocc/stores, by default "
+                                                         "~/.cache/hybridocc/stores)")
     parser.add_argument("candidate", metavar="CANDIDATE", help="candidate: directory with buffers.exr, .exr, .npy or "
                                                                "a store entry")
     parser.add_argument("--layer", action="append", default=None, metavar="NAME",

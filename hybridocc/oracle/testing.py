@@ -30,8 +30,9 @@ Contract (docs/oracle.md, "Testing"):
   bits (a cache rewritten whole, index included, is only caught that way: docs/oracle.md).
   A :class:`Reference` gives the stage outputs (``ref["ao"]``), the exported inputs
   (``ref.inputs["ssao_kernel"]``, ``ref.path`` for foreign loaders) and
-  :meth:`Reference.assert_matches`.  The pytest plugin (:mod:`hybridocc.oracle.pytest_plugin`) wraps
-  this in fixtures.
+  :meth:`Reference.assert_matches`.  :mod:`hybridocc.testing` adds references read from a sweep
+  store (never rendered), and the pytest plugin (:mod:`hybridocc.oracle.pytest_plugin`) wraps
+  both in fixtures.
 """
 import hashlib
 import json
@@ -47,7 +48,7 @@ import numpy as np
 from .. import pipeline
 from ..errors import HybridoccError, HybridoccWarning, ParameterError, UninformativeReferenceWarning
 from ..formats.export import Export, export, load_export
-from ..formats.store import Store, canonical_json
+from ..formats.store import canonical_json
 from ..io import atomic_output_dir, buffer_digest, file_digest, read_json, write_exr, write_json, write_png
 from ..model.probe import Probe
 from ..model.scene import Scene
@@ -58,7 +59,7 @@ from .fed import fed_tolerance_of
 from .pictures import layer_preview
 
 __all__ = ["CONFIGURATIONS", "Configuration", "configuration", "Reference", "reference", "ReferenceMismatch",
-           "assert_matches_reference", "write_artifacts", "reference_from_store", "cached_reference_problem",
+           "assert_matches_reference", "write_artifacts", "cached_reference_problem",
            "reference_digest", "CACHE_INDEX_DIR"]
 
 SMALL = dict(width=64, height=48, lights=8, shadow_resolution=64, ssao_samples=8)
@@ -307,18 +308,6 @@ def reference(config=None, *, cache_dir, update=False, verify=False, artifacts_d
                               f"({', '.join(differ[:4]) or 'other arrays'}); replaced by the fresh render",
                               HybridoccWarning, stacklevel=2)
     return Reference(config, loaded, None if artifacts_dir is None else Path(artifacts_dir))
-
-
-def reference_from_store(store, key=None, *, artifacts_dir=None, **parameters):
-    """The :class:`Reference` of a store entry (docs/sweep.md), by ``key`` (or a unique prefix)
-    or by ``parameters`` (``scene="default", lights=128``; exactly one entry must match).
-
-    An ``export`` entry gives the Export as ``ref.inputs``; a ``render`` or ``truth`` entry gives
-    the :class:`hybridocc.formats.store.StoreEntry` (``ref.path``, ``ref.settings``, the layers).
-    """
-    entry = (store if isinstance(store, Store) else Store(store)).lookup(key, **parameters)
-    return Reference(None, entry.export if entry.method == "export" else entry,
-                     None if artifacts_dir is None else Path(artifacts_dir))
 
 
 @dataclass(eq=False)
