@@ -20,6 +20,10 @@ from .entry import store_visible
 DEFAULT_PROCESSES = True
 
 
+#: Dask settings of the local cluster: its workers run on the cores the entries need
+LOCAL_CONFIG = {"distributed.worker.profile.enabled": False, "distributed.admin.tick.interval": "500ms"}
+
+
 #: how long a connection to ``--scheduler`` may take before the sweep gives up (a Dask duration)
 CONNECT_TIMEOUT = "20s"
 
@@ -79,14 +83,19 @@ class Cluster:
             return self
         cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
         count = self.workers or cores
-        if self.processes:
-            cluster = distributed.LocalCluster(n_workers=count, threads_per_worker=1, processes=True,
-                                               dashboard_address=":0", silence_logs=logging.ERROR)
-            self.description = f"local cluster: {count} worker process{'es' if count > 1 else ''}, 1 thread each"
-        else:
-            cluster = distributed.LocalCluster(n_workers=1, threads_per_worker=count, processes=False,
-                                               dashboard_address=":0", silence_logs=logging.ERROR)
-            self.description = f"local cluster: 1 worker, {count} thread{'s' if count > 1 else ''}"
+        import dask
+
+        # the workers share the machine's cores with the entries: no statistical profiler sampling
+        # every thread each 10 ms, no dashboard, a calmer event-loop tick (LOCAL_CONFIG)
+        with dask.config.set(LOCAL_CONFIG):
+            if self.processes:
+                cluster = distributed.LocalCluster(n_workers=count, threads_per_worker=1, processes=True,
+                                                   dashboard_address=None, silence_logs=logging.ERROR)
+                self.description = f"local cluster: {count} worker process{'es' if count > 1 else ''}, 1 thread each"
+            else:
+                cluster = distributed.LocalCluster(n_workers=1, threads_per_worker=count, processes=False,
+                                                   dashboard_address=None, silence_logs=logging.ERROR)
+                self.description = f"local cluster: 1 worker, {count} thread{'s' if count > 1 else ''}"
         if self.numba_threads is None:
             self.numba_threads = 1
         self.client = distributed.Client(cluster)

@@ -393,3 +393,13 @@ def test_a_float_setting_written_as_an_int_is_the_same_entry():
     truth_int = planned([{"scene": "sphere", "method": "truth", "level": "probe", "tolerance": 1}])
     truth_float = planned([{"scene": "sphere", "method": "truth", "level": "probe", "tolerance": 1.0}])
     assert truth_int.keys == truth_float.keys
+
+
+def test_local_workers_run_without_the_statistical_profiler():
+    # Dask's profiler samples every worker thread each 10 ms on the cores the entries use: off
+    import dask
+
+    with Cluster(workers=1, processes=True) as cluster:  # the default layout: the worker's own process
+        seen = cluster.client.run(lambda: (dask.config.get("distributed.worker.profile.enabled"),
+                                           dask.config.get("distributed.admin.tick.interval")))
+    assert set(seen.values()) == {(False, "500ms")}
